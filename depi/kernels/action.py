@@ -1,0 +1,90 @@
+"""Template kernels for the action A0 and its exact gradient (see :mod:`depi._jit`).
+
+A0(X, p) = sum over observed (n, l) of the measurement term (Gaussian or Lorentzian)
+         + (beta Rf / 2) sum_{n=0}^{m-1} |g(x(n), x(n+1), p)|^2,
+g(n) = x(n+1) - x(n) - (dt/2) [F(x(n+1), p) + F(x(n), p)].
+
+``component`` and ``component_grad`` are the model's F_b and dF_b, bound per model.
+Arrays: ``path : (m+1, D)``, ``params : (K,)``, ``y, mask : (m+1, D)``,
+``reads : (D, R)``, caches ``Fc : (m+1, D)`` and ``g : (m, D)``.
+"""
+
+import numpy as np
+
+from depi.kernels.common import gterm, measurement_site, measurement_site_grad
+
+
+def fill_cache(path, params, reads, hdt, Fc, g):
+    """Fill ``Fc[n, b] = F_b(x(n))`` and ``g[n, b]`` from scratch."""
+    m1, D = path.shape
+    for n in range(m1):
+        xn = path[n]
+        for b in range(D):
+            Fc[n, b] = component(xn, params, b, reads)  # noqa: F821  (bound per model)
+    for n in range(m1 - 1):
+        for b in range(D):
+            g[n, b] = gterm(path[n + 1, b], path[n, b], Fc[n + 1, b], Fc[n, b], hdt)
+
+
+def measurement_total(path, y, mask, Rm, kind):
+    """The measurement term over observed (n, a) only."""
+    m1, D = path.shape
+    total = 0.0
+    for n in range(m1):
+        for a in range(D):
+            if mask[n, a]:
+                total += measurement_site(y[n, a], path[n, a], Rm, kind)
+    return total
+
+
+def model_total(g, Rf):
+    """(Rf/2) sum |g|^2."""
+    total = 0.0
+    for n in range(g.shape[0]):
+        for b in range(g.shape[1]):
+            total += g[n, b] * g[n, b]
+    return 0.5 * Rf * total
+
+
+def action_parts(path, params, y, mask, reads, Rm, Rf, hdt, kind):
+    """(measurement term, model term (Rf/2) sum |g|^2) of a path."""
+    m1, D = path.shape
+    Fc = np.empty((m1, D))
+    g = np.empty((m1 - 1, D))
+    fill_cache(path, params, reads, hdt, Fc, g)
+    return measurement_total(path, y, mask, Rm, kind), model_total(g, Rf)
+
+
+def action_gradient(path, params, y, mask, reads, Rm, Rf, hdt, kind, gpath, gparams):
+    """Write dA0/dpath into ``gpath : (m+1, D)`` and dA0/dp into ``gparams : (K,)``.
+
+    Returns A0. Rf here is the effective model weight (beta Rf while annealing).
+    """
+    m1, D = path.shape
+    R = reads.shape[1]
+    K = params.shape[0]
+    Fc = np.empty((m1, D))
+    g = np.empty((m1 - 1, D))
+    fill_cache(path, params, reads, hdt, Fc, g)
+    dx = np.empty(R)
+    dp = np.empty(K)
+    gpath[:, :] = 0.0
+    gparams[:] = 0.0
+    for n in range(m1):
+        for a in range(D):
+            if mask[n, a]:
+                gpath[n, a] += measurement_site_grad(y[n, a], path[n, a], Rm, kind)
+    for n in range(m1):
+        xn = path[n]
+        for b in range(D):
+            # x(n) enters g(n-1) as x(n+1) and g(n) as x(n); F_b(x(n)) enters both.
+            w_prev = Rf * g[n - 1, b] if n > 0 else 0.0
+            w_next = Rf * g[n, b] if n < m1 - 1 else 0.0
+            gpath[n, b] += w_prev - w_next
+            wF = -hdt * (w_prev + w_next)
+            component_grad(xn, params, b, reads, dx, dp)  # noqa: F821  (bound per model)
+            for r in range(R):
+                gpath[n, reads[b, r]] += wF * dx[r]
+            for k in range(K):
+                gparams[k] += wF * dp[k]
+    return measurement_total(path, y, mask, Rm, kind) + model_total(g, Rf)

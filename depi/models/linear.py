@@ -1,0 +1,51 @@
+"""A linear test model whose path posterior is exactly Gaussian.
+
+dx_b/dt = -x_b + c (x_{b+1} - x_{b-1}) + p, indices cyclic mod D, c = 0.5.
+
+F is affine in (x, p) jointly, so the trapezoidal g is affine in (path, p) and the
+Gaussian action A0 is quadratic: the posterior is Gaussian with covariance H^-1 for the
+Hessian H of A0, which tests solve exactly. (Within the default bounds of p, the
+uniform prior's truncation is many posterior standard deviations away.)
+"""
+
+import sys
+
+import numpy as np
+
+from depi._jit import jit
+from depi.models.base import Model, register
+
+COUPLING = 0.5
+
+
+def reads(D):
+    """``(D, 3)``: F_b reads components b-1, b, b+1 (mod D)."""
+    b = np.arange(D)
+    return np.stack([(b - 1) % D, b, (b + 1) % D], axis=1).astype(np.int64)
+
+
+@jit
+def component(x, p, b, reads):
+    return -x[b] + COUPLING * (x[reads[b, 2]] - x[reads[b, 0]]) + p[0]
+
+
+@jit
+def component_grad(x, p, b, reads, dx, dp):
+    dx[0] = -COUPLING
+    dx[1] = -1.0
+    dx[2] = COUPLING
+    dp[0] = 1.0
+
+
+MODEL = register(
+    Model(
+        name="linear",
+        param_names=("p",),
+        param_bounds=((-50.0, 50.0),),
+        reads=reads,
+        component=component,
+        component_grad=component_grad,
+        min_D=3,
+        module=sys.modules[__name__],
+    )
+)

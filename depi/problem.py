@@ -1,0 +1,216 @@
+"""Observations and the estimation problem they define with a model: the action A0.
+
+A0(X, p) = measurement term over observed (n, l) + (Rf/2) sum_n |g(x(n), x(n+1), p)|^2,
+with parameters uniform within bounds (a constant inside, impossible outside).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from depi.kernels.common import MEASUREMENTS
+from depi.models.base import Model
+
+
+def _finite_positive(name: str, value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: must be a positive number, got {value!r}") from None
+    if not np.isfinite(v) or v <= 0:
+        raise ValueError(f"{name}: must be a positive finite number, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True, eq=False)
+class Observations:
+    """Observed values on the time grid t_n = t0 + n dt, n = 0..m.
+
+    Attributes
+    ----------
+    y : (m+1, D) float64
+        Observed values; entries where ``mask`` is False are ignored (stored as NaN).
+    mask : (m+1, D) bool
+        True where x_a(n) is observed.
+    dt : float
+        Time step.
+    t0 : float
+        Time of n = 0.
+    """
+
+    y: np.ndarray
+    mask: np.ndarray
+    dt: float
+    t0: float = 0.0
+
+    def __post_init__(self):
+        y = np.array(self.y, dtype=np.float64)
+        mask = np.array(self.mask)
+        if y.ndim != 2 or y.shape[0] < 2:
+            raise ValueError(f"y: must have shape (m+1, D) with m >= 1, got shape {y.shape}")
+        if mask.shape != y.shape:
+            raise ValueError(f"mask: must have the shape of y {y.shape}, got {mask.shape}")
+        if mask.dtype != bool:
+            if not np.isin(mask, (0, 1)).all():
+                raise ValueError("mask: must be boolean (or 0/1)")
+            mask = mask.astype(bool)
+        if not mask.any():
+            raise ValueError("mask: no observations (every entry is False)")
+        bad = mask & ~np.isfinite(y)
+        if bad.any():
+            n, a = np.argwhere(bad)[0]
+            raise ValueError(f"y: observed value y[{n}, {a}] = {y[n, a]} is not finite (mask it out)")
+        y[~mask] = np.nan
+        object.__setattr__(self, "y", y)
+        object.__setattr__(self, "mask", mask)
+        object.__setattr__(self, "dt", _finite_positive("dt", self.dt))
+        object.__setattr__(self, "t0", float(self.t0))
+
+    @property
+    def m(self) -> int:
+        return self.y.shape[0] - 1
+
+    @property
+    def D(self) -> int:
+        return self.y.shape[1]
+
+    @property
+    def t(self) -> np.ndarray:
+        """``(m+1,)`` observation-grid times."""
+        return self.t0 + self.dt * np.arange(self.m + 1)
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """A model, observations and the action's weights: everything A0 depends on.
+
+    Parameters
+    ----------
+    model : Model
+    obs : Observations
+    Rm, Rf : float
+        Measurement and model-error weights (> 0).
+    measurement : {"gaussian", "lorentzian"}
+    bounds : sequence of (low, high), optional
+        Support of each parameter's uniform prior; the model's defaults if omitted.
+    """
+
+    model: Model
+    obs: Observations
+    Rm: float = 8.0
+    Rf: float = 100.0
+    measurement: str = "gaussian"
+    bounds: tuple[tuple[float, float], ...] | None = None
+
+    def __post_init__(self):
+        self.model.check_D(self.obs.D)
+        object.__setattr__(self, "Rm", _finite_positive("Rm", self.Rm))
+        object.__setattr__(self, "Rf", _finite_positive("Rf", self.Rf))
+        if self.measurement not in MEASUREMENTS:
+            raise ValueError(f"measurement: must be one of {sorted(MEASUREMENTS)}, got {self.measurement!r}")
+        bounds = self.model.param_bounds if self.bounds is None else self.bounds
+        bounds = tuple((float(lo), float(hi)) for lo, hi in bounds)
+        if len(bounds) != self.model.K:
+            raise ValueError(f"bounds: {self.model.name} has {self.model.K} parameters, got {len(bounds)} bounds")
+        for name, (lo, hi) in zip(self.model.param_names, bounds):
+            if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+                raise ValueError(f"bounds.{name}: need finite low < high, got ({lo}, {hi})")
+        object.__setattr__(self, "bounds", bounds)
+
+    # Shapes and derived tables -------------------------------------------------------
+    @property
+    def D(self) -> int:
+        return self.obs.D
+
+    @property
+    def m(self) -> int:
+        return self.obs.m
+
+    @property
+    def K(self) -> int:
+        return self.model.K
+
+    @property
+    def dt(self) -> float:
+        return self.obs.dt
+
+    @property
+    def kind(self) -> int:
+        return MEASUREMENTS[self.measurement]
+
+    @cached_property
+    def reads(self) -> np.ndarray:
+        return self.model.read_table(self.D)
+
+    @cached_property
+    def touch(self) -> np.ndarray:
+        return self.model.touch_table(self.D)
+
+    @cached_property
+    def ntouch(self) -> np.ndarray:
+        return (self.touch >= 0).sum(axis=1).astype(np.int64)
+
+    @cached_property
+    def observed(self) -> np.ndarray:
+        """``(D,) bool``: components observed at least once."""
+        return self.obs.mask.any(axis=0)
+
+    @cached_property
+    def lo(self) -> np.ndarray:
+        return np.array([b[0] for b in self.bounds])
+
+    @cached_property
+    def hi(self) -> np.ndarray:
+        return np.array([b[1] for b in self.bounds])
+
+    @cached_property
+    def y0(self) -> np.ndarray:
+        """y with unobserved entries zeroed (kernels read y only where observed)."""
+        return np.where(self.obs.mask, self.obs.y, 0.0)
+
+    # Checks ---------------------------------------------------------------------------
+    def check_path(self, path, name: str = "path") -> np.ndarray:
+        path = np.ascontiguousarray(path, dtype=np.float64)
+        if path.shape != (self.m + 1, self.D):
+            raise ValueError(f"{name}: must have shape {(self.m + 1, self.D)}, got {path.shape}")
+        if not np.isfinite(path).all():
+            raise ValueError(f"{name}: contains non-finite values")
+        return path
+
+    def check_params(self, params, name: str = "params") -> np.ndarray:
+        params = np.ascontiguousarray(params, dtype=np.float64).reshape(-1)
+        if params.shape != (self.K,):
+            raise ValueError(f"{name}: must have shape ({self.K},), got {params.shape}")
+        for k, pname in enumerate(self.model.param_names):
+            if not self.lo[k] <= params[k] <= self.hi[k]:
+                raise ValueError(
+                    f"{name}.{pname}: value {params[k]} is outside its bounds [{self.lo[k]}, {self.hi[k]}]"
+                )
+        return params
+
+    # The action -------------------------------------------------------------------------
+    def action_parts(self, path, params, beta: float = 1.0) -> tuple[float, float]:
+        """(measurement term, model term at beta) of A0."""
+        path, params = self.check_path(path), self.check_params(params)
+        meas, model = self.model.kernels.action_parts(
+            path, params, self.y0, self.obs.mask, self.reads, self.Rm, self.Rf, 0.5 * self.dt, self.kind
+        )
+        return meas, beta * model
+
+    def action(self, path, params, beta: float = 1.0) -> float:
+        """A0 with Rf replaced by beta Rf."""
+        return sum(self.action_parts(path, params, beta))
+
+    def gradient(self, path, params, beta: float = 1.0) -> tuple[float, np.ndarray, np.ndarray]:
+        """(A0, dA0/dpath ``(m+1, D)``, dA0/dp ``(K,)``) at beta Rf."""
+        path, params = self.check_path(path), self.check_params(params)
+        gpath = np.empty_like(path)
+        gparams = np.empty(self.K)
+        a0 = self.model.kernels.action_gradient(
+            path, params, self.y0, self.obs.mask, self.reads, self.Rm, beta * self.Rf,
+            0.5 * self.dt, self.kind, gpath, gparams,
+        )  # fmt: skip
+        return a0, gpath, gparams

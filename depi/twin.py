@@ -1,0 +1,87 @@
+"""Twin experiments: a known truth from the model itself, and noisy observations of it.
+
+The truth is integrated with 4th-order Runge-Kutta at step dt, after ``spinup_steps``
+steps from a random state so it starts on the attractor, over the assimilation window
+(n = 0..m) and an optional prediction window (m_pred more steps). Observations are the
+truth plus independent N(0, sigma^2) noise, on chosen components, at every
+``obs_stride``-th time n of the assimilation window (the paper: components
+0,3,5,8,10,13,15,18 at even n). Everything is drawn from one seed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from depi.models.base import Model
+from depi.problem import Observations
+
+
+@dataclass(frozen=True, eq=False)
+class TwinData:
+    """truth : (m + m_pred + 1, D) on t = dt * n; obs over n = 0..m; the true params."""
+
+    truth: np.ndarray
+    params: np.ndarray
+    obs: Observations
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.obs.t0 + self.obs.dt * np.arange(self.truth.shape[0])
+
+
+def integrate(model: Model, x0, params, dt: float, steps: int) -> np.ndarray:
+    """RK4 trajectory ``(steps+1, D)`` from ``x0 : (D,)``."""
+    x0 = np.ascontiguousarray(x0, dtype=np.float64)
+    params = np.ascontiguousarray(params, dtype=np.float64)
+    if params.shape != (model.K,):
+        raise ValueError(f"params: {model.name} needs shape ({model.K},), got {params.shape}")
+    if steps < 0:
+        raise ValueError(f"steps: must be >= 0, got {steps}")
+    out = np.empty((steps + 1, x0.shape[0]))
+    model.kernels.rk4_trajectory(x0, params, model.read_table(x0.shape[0]), float(dt), int(steps), out)
+    return out
+
+
+def make_twin(
+    model: Model,
+    D: int,
+    params: Sequence[float],
+    dt: float = 0.05,
+    m: int = 80,
+    m_pred: int = 40,
+    spinup_steps: int = 2000,
+    sigma: float = 0.353,
+    observed: Sequence[int] = (0, 3, 5, 8, 10, 13, 15, 18),
+    obs_stride: int = 2,
+    seed: int = 0,
+) -> TwinData:
+    """Generate a truth and its noisy observations (defaults: the paper's experiment)."""
+    model.check_D(D)
+    params = np.asarray(params, dtype=np.float64).reshape(-1)
+    if params.shape != (model.K,):
+        raise ValueError(f"params: {model.name} has {model.K} parameters, got {params.tolist()}")
+    for name, value, minimum in (("m", m, 1), ("m_pred", m_pred, 0), ("spinup_steps", spinup_steps, 0),
+                                 ("obs_stride", obs_stride, 1)):  # fmt: skip
+        if int(value) != value or value < minimum:
+            raise ValueError(f"{name}: must be an integer >= {minimum}, got {value!r}")
+    if not (np.isfinite(sigma) and sigma >= 0):
+        raise ValueError(f"sigma: must be >= 0, got {sigma!r}")
+    observed = np.asarray(observed, dtype=np.int64).reshape(-1)
+    if observed.size == 0:
+        raise ValueError("observed: no observed components")
+    if observed.min() < 0 or observed.max() >= D or np.unique(observed).size != observed.size:
+        raise ValueError(f"observed: need distinct components in [0, {D}), got {observed.tolist()}")
+
+    rng = np.random.default_rng(seed)
+    x0 = rng.normal(0.0, 1.0, size=D)
+    spun = integrate(model, x0, params, dt, spinup_steps)[-1]
+    truth = integrate(model, spun, params, dt, m + m_pred)
+    if not np.isfinite(truth).all():
+        raise ValueError("params: the model diverged while generating the truth")
+    mask = np.zeros((m + 1, D), dtype=bool)
+    mask[::obs_stride, observed] = True
+    y = truth[: m + 1] + sigma * rng.standard_normal((m + 1, D))
+    return TwinData(truth=truth, params=params, obs=Observations(y=np.where(mask, y, np.nan), mask=mask, dt=dt))
