@@ -1,6 +1,9 @@
 """A linear test model whose path posterior is exactly Gaussian.
 
-dx_b/dt = -x_b + c (x_{b+1} - x_{b-1}) + p, indices cyclic mod D, c = 0.5.
+dx_b/dt = -x_b + u x_{b+1} - v x_{b-1} + p, indices cyclic mod D, u = 0.6, v = 0.3.
+
+(Unequal couplings: with u = v, the mode x_{b-1} = x_{b+1} of two unobserved neighbours
+would cancel in F and be unobservable, leaving an improper posterior.)
 
 F is affine in (x, p) jointly, so the trapezoidal g is affine in (path, p) and the
 Gaussian action A0 is quadratic: the posterior is Gaussian with covariance H^-1 for the
@@ -15,7 +18,7 @@ import numpy as np
 from depi._jit import jit
 from depi.models.base import Model, register
 
-COUPLING = 0.5
+UP, DOWN = 0.6, 0.3
 
 
 def reads(D):
@@ -26,14 +29,14 @@ def reads(D):
 
 @jit
 def component(x, p, b, reads):
-    return -x[b] + COUPLING * (x[reads[b, 2]] - x[reads[b, 0]]) + p[0]
+    return -x[b] + UP * x[reads[b, 2]] - DOWN * x[reads[b, 0]] + p[0]
 
 
 @jit
 def component_grad(x, p, b, reads, dx, dp):
-    dx[0] = -COUPLING
+    dx[0] = -DOWN
     dx[1] = -1.0
-    dx[2] = COUPLING
+    dx[2] = UP
     dp[0] = 1.0
 
 

@@ -1,0 +1,26 @@
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from depi.models import get_model  # noqa: E402
+from depi.problem import Observations, Problem  # noqa: E402
+
+
+def random_problem(model_name, D, m, seed, measurement="gaussian", Rm=8.0, Rf=100.0, frac=0.5):
+    """Random observations of a random subset of (n, a) (at least one)."""
+    rng = np.random.default_rng(seed)
+    model = get_model(model_name)
+    scale = 3.0 if model_name == "lorenz96" else 1.0
+    y = rng.normal(0.0, scale, size=(m + 1, D))
+    mask = rng.random((m + 1, D)) < frac
+    mask[0, 0] = True
+    return Problem(model, Observations(y, mask, 0.05), Rm=Rm, Rf=Rf, measurement=measurement)
+
+
+@pytest.fixture
+def make_problem():
+    return random_problem

@@ -1,0 +1,84 @@
+"""On the linear model the path posterior is exactly Gaussian: the sampled moments must
+agree with the solved mean and covariance within Monte Carlo error."""
+
+import arviz as az
+import numpy as np
+import pytest
+
+import naive
+from depi.models import get_model
+from depi.moments import merge_all
+from depi.problem import Observations, Problem
+from depi.sampler import SamplerSettings, init_state, sample
+
+Z = 4.0  # allowed deviation in Monte Carlo standard errors
+CHAINS = 4
+
+
+@pytest.fixture(scope="module")
+def run():
+    D, m = 4, 10
+    rng = np.random.default_rng(11)
+    mask = np.zeros((m + 1, D), bool)
+    # Every component at even n: the odd-n values are unobserved. (Leaving a component
+    # unobserved throughout makes this posterior so ill-conditioned, condition number
+    # > 1e3, that single-site moves need far longer runs than a test can afford.)
+    mask[::2, :] = True
+    y = rng.normal(1.0, 1.0, size=(m + 1, D))
+    problem = Problem(get_model("linear"), Observations(np.where(mask, y, np.nan), mask, 0.3), Rm=4.0, Rf=4.0)
+    cfg = SamplerSettings(anneal_sweeps=0, settle_sweeps=5_000, thin=10, adapt_every=50)
+    record = 200_000
+    seeds = np.random.SeedSequence(5).spawn(CHAINS)
+    states, draws = [], []
+    for seed in seeds:
+        state = init_state(problem, cfg, seed)
+        trace = sample(problem, cfg, state, cfg.burnin_sweeps + record)
+        states.append(state)
+        draws.append(np.concatenate([trace.samples_path.reshape(len(trace.sample_sweep), -1),
+                                     trace.samples_params], axis=1))  # fmt: skip
+    mean, cov = naive.gaussian_posterior(problem)
+    return problem, merge_all([s.moments for s in states]), np.stack(draws), mean, np.sqrt(np.diag(cov))
+
+
+def mcse(series):
+    """MCSE of the mean of each column of ``series : (chain, draw, S)``."""
+    return az.mcse(az.convert_to_dataset(series), method="mean")["x"].values
+
+
+def test_posterior_is_proper_and_recorded_everything(run):
+    problem, moments, draws, mean, sd = run
+    assert moments.count == CHAINS * 200_000
+    assert np.isfinite(sd).all() and (sd > 0).all()
+    assert draws.shape == (CHAINS, 20_000, 45)
+
+
+def test_means_match_exact_posterior(run):
+    _, moments, draws, mean, sd = run
+    z = (moments.mean - mean) / mcse(draws)
+    assert np.abs(z).max() < Z, f"worst |z| = {np.abs(z).max():.2f} at site {np.abs(z).argmax()}"
+
+
+def test_rms_matches_exact_posterior(run):
+    _, moments, draws, mean, sd = run
+    # Influence function of the standard deviation: ((x - mu)^2 - sd^2) / (2 sd).
+    infl = ((draws - mean) ** 2 - sd**2) / (2 * sd)
+    z = (moments.rms - sd) / mcse(infl)
+    assert np.abs(z).max() < Z, f"worst |z| = {np.abs(z).max():.2f} at site {np.abs(z).argmax()}"
+
+
+def test_skewness_and_kurtosis_consistent_with_zero(run):
+    _, moments, draws, mean, sd = run
+    u = (draws - mean) / sd
+    # Influence functions of sample skewness and excess kurtosis at a Gaussian.
+    z_skew = moments.skewness / mcse(u**3 - 3 * u)
+    z_kurt = moments.kurtosis / mcse(u**4 - 6 * u**2 + 3)
+    assert np.abs(z_skew).max() < Z, f"worst skewness |z| = {np.abs(z_skew).max():.2f}"
+    assert np.abs(z_kurt).max() < Z, f"worst kurtosis |z| = {np.abs(z_kurt).max():.2f}"
+
+
+def test_wrong_posterior_would_be_detected(run):
+    """The tolerance is tight enough to see a 5% error in the posterior spread."""
+    _, moments, draws, mean, sd = run
+    infl = ((draws - mean) ** 2 - sd**2) / (2 * sd)
+    z = (moments.rms - 1.05 * sd) / mcse(infl)
+    assert np.abs(z).max() > Z
