@@ -1,0 +1,42 @@
+"""Running k chunks with a zarr save/load between each is bit-identical to one run."""
+
+import numpy as np
+from conftest import random_problem
+
+from depi import storage
+from depi.sampler import SamplerSettings, Trace, init_state, sample
+
+
+def test_chunked_run_is_bit_identical(tmp_path):
+    problem = random_problem("lorenz96", 8, 12, 21, measurement="lorentzian")
+    cfg = SamplerSettings(anneal_sweeps=300, settle_sweeps=150, adapt_every=25, thin=7, end_stride=3,
+                          trace_stride=11)  # fmt: skip
+    total = 1_000
+    whole = init_state(problem, cfg, 99)
+    whole_trace = sample(problem, cfg, whole, total)
+
+    state = init_state(problem, cfg, 99)
+    # Chunk boundaries inside annealing, across the end of burn-in, between thinning
+    # strides, trace points and adaptation windows.
+    bounds = [0, 123, 301, 449, 450, 451, 777, total]
+    traces = []
+    for k, (start, stop) in enumerate(zip(bounds[:-1], bounds[1:])):
+        traces.append(sample(problem, cfg, state, stop - start))
+        storage.save_checkpoint(tmp_path / f"chunk_{k}.zarr", state, traces[-1], cfg)
+        state, loaded_trace, attrs = storage.load_checkpoint(tmp_path / f"chunk_{k}.zarr")
+        assert attrs["sweep"] == stop
+        for name in vars(traces[-1]):
+            np.testing.assert_array_equal(getattr(loaded_trace, name), getattr(traces[-1], name))
+    chunked_trace = Trace.concat(traces)
+
+    assert state.sweep == whole.sweep == total
+    assert state.rng_state == whole.rng_state
+    for name in ("path", "params", "step_path", "step_params", "accepted_path", "accepted_params",
+                 "accept_window"):  # fmt: skip
+        np.testing.assert_array_equal(getattr(state, name), getattr(whole, name), err_msg=name)
+    assert state.moments.count == whole.moments.count == total - 450
+    for name in ("mean", "m2", "m3", "m4"):
+        np.testing.assert_array_equal(getattr(state.moments, name), getattr(whole.moments, name), err_msg=name)
+    for name in vars(whole_trace):
+        np.testing.assert_array_equal(getattr(chunked_trace, name), getattr(whole_trace, name), err_msg=name)
+    assert len(whole_trace.sample_sweep) == len(range(450, total, 7))

@@ -1,0 +1,54 @@
+"""Stores are atomic; incomplete or foreign stores are refused."""
+
+import numpy as np
+import pytest
+import zarr
+from conftest import random_problem
+
+from depi import storage
+from depi.models import get_model
+from depi.sampler import SamplerSettings, init_state, sample
+from depi.twin import make_twin
+
+
+def test_twin_round_trip_with_dimension_names(tmp_path):
+    model = get_model("lorenz96")
+    twin = make_twin(model, 20, [8.17], seed=2)
+    storage.save_twin(tmp_path / "twin.zarr", twin, model.name, model.param_names)
+    back = storage.load_twin(tmp_path / "twin.zarr")
+    np.testing.assert_array_equal(back.truth, twin.truth)
+    np.testing.assert_array_equal(back.obs.mask, twin.obs.mask)
+    np.testing.assert_array_equal(back.obs.y, twin.obs.y)
+    g = zarr.open_group(tmp_path / "twin.zarr", mode="r")
+    assert g["y"].metadata.dimension_names == ("time", "component")
+    assert storage.load_observations(tmp_path / "twin.zarr").mask.sum() == twin.obs.mask.sum()
+
+
+def test_interrupted_write_leaves_nothing(tmp_path):
+    target = tmp_path / "ck.zarr"
+    with pytest.raises(RuntimeError):
+        with storage.atomic_group(target, "checkpoint") as g:
+            g.create_array("path", data=np.zeros(3))
+            raise RuntimeError("killed")
+    assert not target.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_unmarked_store_is_refused(tmp_path):
+    g = zarr.open_group(tmp_path / "half.zarr", mode="w")
+    g.attrs.update({"depi_layout": storage.LAYOUT_VERSION, "kind": "checkpoint", "complete": False})
+    with pytest.raises(storage.IncompleteStoreError, match="not marked complete"):
+        storage.load_checkpoint(tmp_path / "half.zarr")
+    with pytest.raises(storage.IncompleteStoreError, match="no such store"):
+        storage.load_checkpoint(tmp_path / "missing.zarr")
+
+
+def test_replacing_an_existing_checkpoint(tmp_path):
+    problem = random_problem("lorenz96", 5, 4, 0)
+    cfg = SamplerSettings(anneal_sweeps=5, settle_sweeps=5)
+    state = init_state(problem, cfg, 0)
+    target = tmp_path / "ck.zarr"
+    storage.save_checkpoint(target, state, sample(problem, cfg, state, 3), cfg)
+    storage.save_checkpoint(target, state, sample(problem, cfg, state, 20), cfg)
+    loaded, trace, attrs = storage.load_checkpoint(target)
+    assert loaded.sweep == 23 and attrs["settings"]["anneal_sweeps"] == 5
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ck.zarr"]
