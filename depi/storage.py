@@ -189,3 +189,30 @@ def load_checkpoint(path) -> tuple[ChainState, Trace, dict]:
     tg = g["trace"]
     trace = Trace(**{name: tg[name][...] for name in _TRACE_DIMS})
     return state, trace, attrs
+
+
+# Reduced results ---------------------------------------------------------------------------
+MOMENT_FIELDS = ("mean", "rms", "skewness", "kurtosis")
+
+
+def save_moments(path, fields: dict, t: np.ndarray, m1: int, from_mean: np.ndarray | None, params: dict) -> None:
+    """``moments.zarr``: ``mean``, ``rms``, ``skewness``, ``kurtosis`` of shape (time,
+    component) over the assimilation window (path-integral moments, n < ``m1``) and the
+    prediction window (RK4 ensemble); ``time``; ``forecast_from_mean (time_pred,
+    component)``; attrs ``assimilation_steps`` (= m + 1) and ``params`` (name -> [mean, sd])."""
+    attrs = {"assimilation_steps": int(m1), "params": {k: [float(a), float(b)] for k, (a, b) in params.items()}}
+    with atomic_group(path, "moments", attrs) as g:
+        for name in MOMENT_FIELDS:
+            write_array(g, name, fields[name], ("time", "component"))
+        write_array(g, "time", t[: fields["mean"].shape[0]], ("time",))
+        if from_mean is not None:
+            write_array(g, "forecast_from_mean", from_mean, ("time_pred", "component"))
+
+
+def load_moments(path) -> dict:
+    g = open_complete(path, "moments")
+    out = {name: g[name][...] for name in (*MOMENT_FIELDS, "time")}
+    if "forecast_from_mean" in g:
+        out["forecast_from_mean"] = g["forecast_from_mean"][...]
+    out.update(g.attrs.asdict())
+    return out

@@ -1,0 +1,125 @@
+"""Experiment configuration: YAML -> frozen dataclasses, with errors naming the bad key.
+
+The same field names are used in YAML, in code and in zarr attributes. Defaults are the
+paper's main experiment (``config/config.yaml`` writes them all out).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from depi.sampler import SamplerSettings
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    name: str = "lorenz96"
+    D: int = 20
+    bounds: dict[str, tuple[float, float]] | None = None  # per parameter name
+
+
+@dataclass(frozen=True)
+class TwinConfig:
+    params: dict[str, float] = field(default_factory=lambda: {"f": 8.17})
+    dt: float = 0.05
+    m: int = 80
+    m_pred: int = 40
+    spinup_steps: int = 2000
+    sigma: float = 0.353
+    observed: tuple[int, ...] = (0, 3, 5, 8, 10, 13, 15, 18)
+    obs_stride: int = 2
+    seed: int = 2026
+
+
+@dataclass(frozen=True)
+class ActionConfig:
+    Rm: float = 8.0
+    Rf: float = 100.0
+    measurement: str = "gaussian"
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    record_sweeps: int = 1_200_000
+    chunks: int = 4
+    chains: int = 4
+    seed: int = 1
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    experiment: str = "paper"
+    model: ModelConfig = field(default_factory=ModelConfig)
+    twin: TwinConfig = field(default_factory=TwinConfig)
+    action: ActionConfig = field(default_factory=ActionConfig)
+    sampler: SamplerSettings = field(default_factory=SamplerSettings)
+    run: RunConfig = field(default_factory=RunConfig)
+
+    def __post_init__(self):
+        if self.run.chunks < 1 or self.run.chains < 1 or self.run.record_sweeps < 1:
+            raise ValueError(f"run: chunks, chains and record_sweeps must be >= 1, got {self.run}")
+
+    @property
+    def total_sweeps(self) -> int:
+        return self.sampler.burnin_sweeps + self.run.record_sweeps
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+_SECTIONS = {
+    "model": ModelConfig,
+    "twin": TwinConfig,
+    "action": ActionConfig,
+    "sampler": SamplerSettings,
+    "run": RunConfig,
+}
+
+
+def _build(cls, data, where: str):
+    if not isinstance(data, dict):
+        raise ValueError(f"{where}: must be a mapping, got {data!r}")
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(known))
+    if unknown:
+        raise ValueError(f"{where}.{unknown[0]}: unknown key (known: {sorted(known)})")
+    values = {}
+    for name, value in data.items():
+        default = known[name].default
+        if isinstance(default, bool) or default is None or isinstance(default, (dict, tuple)):
+            values[name] = tuple(value) if isinstance(value, list) else value
+            continue
+        if isinstance(default, int) and not isinstance(value, int):
+            raise ValueError(f"{where}.{name}: must be an integer, got {value!r}")
+        if isinstance(default, float) and not isinstance(value, (int, float)):
+            raise ValueError(f"{where}.{name}: must be a number, got {value!r}")
+        if isinstance(default, str) and not isinstance(value, str):
+            raise ValueError(f"{where}.{name}: must be a string, got {value!r}")
+        values[name] = float(value) if isinstance(default, float) else value
+    try:
+        return cls(**values)
+    except ValueError as exc:
+        raise ValueError(f"{where}.{exc}") from None
+
+
+def from_dict(data: dict) -> ExperimentConfig:
+    """Build a config; missing keys take the paper's defaults, unknown keys are errors."""
+    if not isinstance(data, dict):
+        raise ValueError(f"config: must be a mapping, got {type(data).__name__}")
+    unknown = sorted(set(data) - {"experiment", *_SECTIONS})
+    if unknown:
+        raise ValueError(f"{unknown[0]}: unknown top-level key (known: experiment, {', '.join(_SECTIONS)})")
+    sections = {name: _build(cls, data.get(name, {}) or {}, name) for name, cls in _SECTIONS.items()}
+    experiment = data.get("experiment", "paper")
+    if not isinstance(experiment, str) or not experiment or "/" in experiment:
+        raise ValueError(f"experiment: must be a non-empty name without '/', got {experiment!r}")
+    return ExperimentConfig(experiment=experiment, **sections)
+
+
+def load(path: str | Path) -> ExperimentConfig:
+    with open(path) as fh:
+        return from_dict(yaml.safe_load(fh) or {})
