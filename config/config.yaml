@@ -40,3 +40,5 @@ run:
   chunks: 4
   chains: 4
   seed: 1
+figures:
+  components: [0, 19]

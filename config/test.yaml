@@ -29,6 +29,8 @@ sampler:
   adapt_gain: 1.0
   target_accept: 0.4
   initial_step: 0.5
+figures:
+  components: [0, 19]
 run:
   record_sweeps: 6000
   chunks: 4

@@ -51,6 +51,11 @@ class RunConfig:
 
 
 @dataclass(frozen=True)
+class FiguresConfig:
+    components: tuple[int, ...] | str = (0, 19)  # or "all"
+
+
+@dataclass(frozen=True)
 class ExperimentConfig:
     experiment: str = "paper"
     model: ModelConfig = field(default_factory=ModelConfig)
@@ -58,6 +63,7 @@ class ExperimentConfig:
     action: ActionConfig = field(default_factory=ActionConfig)
     sampler: SamplerSettings = field(default_factory=SamplerSettings)
     run: RunConfig = field(default_factory=RunConfig)
+    figures: FiguresConfig = field(default_factory=FiguresConfig)
 
     def __post_init__(self):
         if self.run.chunks < 1 or self.run.chains < 1 or self.run.record_sweeps < 1:
@@ -77,6 +83,7 @@ _SECTIONS = {
     "action": ActionConfig,
     "sampler": SamplerSettings,
     "run": RunConfig,
+    "figures": FiguresConfig,
 }
 
 

@@ -16,11 +16,13 @@ Kinds
     ``true_params (parameter,)``; attrs ``dt``, ``t0``, ``model``, ``param_names``.
 ``observations``
     ``y``, ``mask``; attrs ``dt``, ``t0`` (real data given instead of a twin).
+``accumulators``, ``forecast``, ``moments``
+    Merged moment sums, the RK4 forecast, the reported moments: see their writers.
 ``checkpoint``
     The chain state: ``path``, ``params``, ``step_path``, ``step_params``,
     ``accepted_path``, ``accepted_params``, ``accept_window``, ``moments_mean``,
     ``moments_m2``, ``moments_m3``, ``moments_m4`` (site = flattened (time, component)
-    then parameters); attrs ``sweep``, ``rng_state``, ``moments_count``, ``settings``,
+    then parameters); attrs ``sweep``, ``beta`` (of the last sweep done), ``rng_state``, ``moments_count``, ``settings``,
     ``problem``. Group ``trace``: the :class:`depi.sampler.Trace` arrays of the run that
     produced it.
 """
@@ -70,6 +72,18 @@ _TRACE_DIMS = {
 }
 
 
+def marker(path) -> str:
+    """The file that stands for a store in a workflow: its ``zarr.json``, which an atomic
+    write puts in place last, with the store (Snakemake tracks files, not stores)."""
+    return f"{path}/zarr.json"
+
+
+def store_of(path) -> Path:
+    """The store a :func:`marker` (or the store path itself) names."""
+    path = Path(path)
+    return path.parent if path.name == "zarr.json" else path
+
+
 class IncompleteStoreError(ValueError):
     """A store is missing, of another kind, or was never marked complete."""
 
@@ -80,6 +94,8 @@ def atomic_group(target: str | os.PathLike, kind: str, attrs: dict | None = None
     rename it to ``target`` (replacing an existing one). On error nothing is left."""
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
+    for stale in target.parent.glob(f".{target.name}.tmp-*"):
+        shutil.rmtree(stale, ignore_errors=True)  # left by a killed writer
     tmp = target.with_name(f".{target.name}.tmp-{uuid.uuid4().hex[:8]}")
     try:
         group = zarr.open_group(tmp, mode="w", zarr_format=3)
@@ -125,8 +141,10 @@ def write_array(group: zarr.Group, name: str, data, dims: tuple[str, ...]) -> No
 
 
 # Twin data and observations --------------------------------------------------------------
-def save_twin(path, twin: TwinData, model_name: str, param_names) -> None:
-    attrs = {"dt": twin.obs.dt, "t0": twin.obs.t0, "model": model_name, "param_names": list(param_names)}
+def save_twin(path, twin: TwinData, model_name: str, param_names, started: float | None = None) -> None:
+    """``started``: the experiment's start (Unix time), for its wall time."""
+    attrs = {"dt": twin.obs.dt, "t0": twin.obs.t0, "model": model_name, "param_names": list(param_names),
+             "started": started}  # fmt: skip
     with atomic_group(path, "twin", attrs) as g:
         write_array(g, "truth", twin.truth, ("time_all", "component"))
         write_array(g, "y", twin.obs.y, ("time", "component"))
@@ -138,6 +156,10 @@ def load_twin(path) -> TwinData:
     g = open_complete(path, "twin")
     obs = Observations(y=g["y"][...], mask=g["mask"][...], dt=g.attrs["dt"], t0=g.attrs["t0"])
     return TwinData(truth=g["truth"][...], params=g["true_params"][...], obs=obs)
+
+
+def load_twin_attrs(path) -> dict:
+    return open_complete(path, "twin").attrs.asdict()
 
 
 def save_observations(path, obs: Observations) -> None:
@@ -160,6 +182,7 @@ def save_checkpoint(path, state: ChainState, trace: Trace, settings: SamplerSett
     """Write the chain state after a run of sweeps, with that run's trace."""
     attrs = {
         "sweep": int(state.sweep),
+        "beta": settings.beta(state.sweep - 1) if state.sweep > 0 else float(settings.beta0),
         "rng_state": state.rng_state,
         "moments_count": int(state.moments.count),
         "settings": dataclasses.asdict(settings),
@@ -173,6 +196,11 @@ def save_checkpoint(path, state: ChainState, trace: Trace, settings: SamplerSett
         tg = g.create_group("trace")
         for name, dims in _TRACE_DIMS.items():
             write_array(tg, name, getattr(trace, name), dims)
+
+
+def load_checkpoint_info(path) -> dict:
+    """The ``info`` attribute of a complete checkpoint, without reading its arrays."""
+    return open_complete(path, "checkpoint").attrs["info"]
 
 
 def load_checkpoint(path) -> tuple[ChainState, Trace, dict]:
@@ -189,6 +217,35 @@ def load_checkpoint(path) -> tuple[ChainState, Trace, dict]:
     tg = g["trace"]
     trace = Trace(**{name: tg[name][...] for name in _TRACE_DIMS})
     return state, trace, attrs
+
+
+# Merged accumulators and forecasts -------------------------------------------------------------
+def save_accumulators(path, mom: Moments, m1: int, D: int, param_names) -> None:
+    """``posterior.zarr``: merged accumulators over sites (time x component, then parameters)."""
+    attrs = {"count": int(mom.count), "m1": int(m1), "D": int(D), "param_names": list(param_names)}
+    with atomic_group(path, "accumulators", attrs) as g:
+        for name in _MOMENT_ARRAYS:
+            write_array(g, name, getattr(mom, name), ("site",))
+
+
+def load_accumulators(path) -> Moments:
+    g = open_complete(path, "accumulators")
+    return Moments(int(g.attrs["count"]), *(g[n][...] for n in _MOMENT_ARRAYS))
+
+
+def save_forecast(path, fc, t) -> None:
+    """``forecast.zarr``: ensemble ``mean``, ``rms``, ``skewness``, ``kurtosis`` and
+    ``from_mean`` as (time_pred, component) from t_m on, and ``time_pred``."""
+    with atomic_group(path, "forecast", {"members": int(fc.ensemble.shape[0])}) as g:
+        for name in ("mean", "rms", "skewness", "kurtosis"):
+            write_array(g, name, fc.field(name), ("time_pred", "component"))
+        write_array(g, "from_mean", fc.from_mean, ("time_pred", "component"))
+        write_array(g, "time_pred", t[: fc.from_mean.shape[0]], ("time_pred",))
+
+
+def load_forecast(path) -> dict:
+    g = open_complete(path, "forecast")
+    return {n: g[n][...] for n in ("mean", "rms", "skewness", "kurtosis", "from_mean", "time_pred")}
 
 
 # Reduced results ---------------------------------------------------------------------------

@@ -24,7 +24,7 @@ def test_chunked_run_is_bit_identical(tmp_path):
         traces.append(sample(problem, cfg, state, stop - start))
         storage.save_checkpoint(tmp_path / f"chunk_{k}.zarr", state, traces[-1], cfg)
         state, loaded_trace, attrs = storage.load_checkpoint(tmp_path / f"chunk_{k}.zarr")
-        assert attrs["sweep"] == stop
+        assert attrs["sweep"] == stop and attrs["beta"] == cfg.beta(stop - 1)
         for name in vars(traces[-1]):
             np.testing.assert_array_equal(getattr(loaded_trace, name), getattr(traces[-1], name))
     chunked_trace = Trace.concat(traces)

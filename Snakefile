@@ -1,0 +1,32 @@
+# depi: state and parameter estimation by Monte Carlo path integrals (Quinn & Abarbanel).
+#
+#   twin data -> anneal (burn-in checkpoint) -> sampling chunks 0..N-1 per chain
+#   -> per-chain summaries -> merged moments -> forecast -> moments.zarr, summary.json
+#   -> figures -> `snakemake --report`
+#
+# Run:     snakemake --cores 2 [--configfile config/test.yaml]
+# Resume:  the same command (see README: Resuming).
+import os
+
+from snakemake.utils import min_version
+
+min_version("9.0")
+
+
+configfile: os.path.join(workflow.basedir, "config", "config.yaml")
+
+
+report: "workflow/report/workflow.rst"
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/data.smk"
+include: "workflow/rules/sample.smk"
+include: "workflow/rules/reduce.smk"
+include: "workflow/rules/figures.smk"
+
+
+rule all:
+    input:
+        final_outputs(),
+    default_target: True

@@ -1,0 +1,290 @@
+"""The workflow's steps, one function per Snakemake rule, on plain paths.
+
+twin -> anneal (burn-in checkpoint) -> chunk 0..N-1 (recording) -> per-chain summary ->
+merge (moments over chains) -> forecast -> summarize (``moments.zarr``, ``summary.json``)
+-> figures. The rules in ``workflow/rules`` only name files; everything else is here,
+where tests reach it. :func:`from_snakemake` is the one entry point the rules' script
+calls; nothing in depi imports Snakemake.
+
+A chunk refuses a previous checkpoint written under a different configuration (model,
+data, action or schedule) or ending at another sweep, so a changed config cannot
+silently continue an old chain.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from depi import storage
+from depi.config import ExperimentConfig, from_dict
+from depi.forecast import forecast as run_forecast
+from depi.models import get_model
+from depi.moments import Moments, merge_all
+from depi.problem import Problem
+from depi.sampler import Progress, init_state, sample
+from depi.twin import TwinData, make_twin
+
+log = logging.getLogger("depi")
+
+
+# Configuration-derived facts -----------------------------------------------------------------
+def make_problem(cfg: ExperimentConfig, twin: TwinData) -> Problem:
+    model = get_model(cfg.model.name)
+    bounds = None
+    if cfg.model.bounds:
+        unknown = sorted(set(cfg.model.bounds) - set(model.param_names))
+        if unknown:
+            raise ValueError(f"model.bounds.{unknown[0]}: {model.name} has no such parameter")
+        bounds = tuple(tuple(cfg.model.bounds.get(n, b)) for n, b in zip(model.param_names, model.param_bounds))
+    a = cfg.action
+    return Problem(model, twin.obs, Rm=a.Rm, Rf=a.Rf, measurement=a.measurement, bounds=bounds)
+
+
+def chunk_bounds(cfg: ExperimentConfig) -> list[tuple[int, int]]:
+    """Sweep ranges of the recording chunks 0..N-1 (the burn-in is [0, burnin))."""
+    burn = cfg.sampler.burnin_sweeps
+    edges = np.linspace(burn, burn + cfg.run.record_sweeps, cfg.run.chunks + 1).round().astype(int)
+    return list(zip(edges[:-1].tolist(), edges[1:].tolist()))
+
+
+def chain_seed(cfg: ExperimentConfig, chain: int) -> np.random.SeedSequence:
+    """Chain ``chain``'s seed, spawned from the root seed (independent of how many chains)."""
+    return np.random.SeedSequence(cfg.run.seed).spawn(chain + 1)[chain]
+
+
+def fingerprint(cfg: ExperimentConfig) -> dict:
+    """What a chain's trajectory depends on (not chunking, chain count or figures)."""
+    d = cfg.to_dict()
+    return {"model": d["model"], "twin": d["twin"], "action": d["action"], "sampler": d["sampler"],
+            "seed": cfg.run.seed}  # fmt: skip
+
+
+def _digest(obj) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=list).encode()).hexdigest()[:16]
+
+
+def _progress_logger(name: str):
+    def report(p: Progress) -> None:
+        log.info(
+            "%s: sweep %d/%d (%.1f%%), %.0f sweeps/s, accept obs %.2f unobs %.2f params %.2f, beta %.4g, "
+            "params %s, A0 %.1f", name, p.sweep, p.stop, 100.0 * p.sweep / p.stop, p.sweeps_per_s,
+            *p.accept, p.beta, np.round(p.params, 4).tolist(), p.action,
+        )  # fmt: skip
+
+    return report
+
+
+# Steps ---------------------------------------------------------------------------------------
+def twin(cfg: ExperimentConfig, out: Path) -> None:
+    """Generate the twin data: truth over both windows and noisy observations."""
+    model = get_model(cfg.model.name)
+    t = cfg.twin
+    missing = sorted(set(model.param_names) - set(t.params))
+    if missing:
+        raise ValueError(f"twin.params.{missing[0]}: missing true value")
+    params = [float(t.params[n]) for n in model.param_names]
+    data = make_twin(model, cfg.model.D, params, dt=t.dt, m=t.m, m_pred=t.m_pred, spinup_steps=t.spinup_steps,
+                     sigma=t.sigma, observed=t.observed, obs_stride=t.obs_stride, seed=t.seed)  # fmt: skip
+    storage.save_twin(out, data, model.name, model.param_names, started=time.time())
+    log.info("twin: D=%d m=%d (+%d predicted), %d observations -> %s", cfg.model.D, t.m, t.m_pred,
+             int(data.obs.mask.sum()), out)  # fmt: skip
+
+
+def _advance(cfg, twin_path, chain, previous, start, stop, out, name) -> None:
+    problem = make_problem(cfg, storage.load_twin(twin_path))
+    fp = fingerprint(cfg)
+    if previous is None:
+        state = init_state(problem, cfg.sampler, chain_seed(cfg, chain))
+    else:
+        state, _, attrs = storage.load_checkpoint(previous)
+        old = attrs["info"].get("fingerprint")
+        if _digest(old) != _digest(fp):
+            changed = sorted(k for k in fp if _digest(fp[k]) != _digest((old or {}).get(k)))
+            raise ValueError(
+                f"{previous}: written with a different configuration ({', '.join(changed)} changed); "
+                "use a new experiment name or delete the old results"
+            )
+        if attrs["info"].get("chain") != chain:
+            raise ValueError(f"{previous}: belongs to chain {attrs['info'].get('chain')}, not {chain}")
+    if state.sweep != start:
+        raise ValueError(f"{previous}: checkpoint ends at sweep {state.sweep}, {name} starts at {start} "
+                         "(were run.chunks or run.record_sweeps changed?)")  # fmt: skip
+    log.info("%s: chain %d, sweeps %d..%d", name, chain, start, stop)
+    t0 = time.perf_counter()
+    trace = sample(problem, cfg.sampler, state, stop - start, progress=_progress_logger(f"chain {chain} {name}"))
+    seconds = time.perf_counter() - t0
+    info = {"chain": chain, "step": name, "start": start, "stop": stop, "seconds": seconds, "fingerprint": fp}
+    storage.save_checkpoint(out, state, trace, cfg.sampler, info)
+    log.info("%s: chain %d done in %.1f s (%.0f sweeps/s) -> %s", name, chain, seconds,
+             (stop - start) / max(seconds, 1e-9), out)  # fmt: skip
+
+
+def anneal(cfg: ExperimentConfig, twin_path: Path, chain: int, out: Path) -> None:
+    """The burn-in: annealing beta0 -> 1, then settling at beta = 1 (step sizes adapt)."""
+    _advance(cfg, twin_path, chain, None, 0, cfg.sampler.burnin_sweeps, out, "anneal")
+
+
+def chunk(cfg: ExperimentConfig, twin_path: Path, chain: int, k: int, previous: Path, out: Path) -> None:
+    """Recording chunk k, continuing from ``previous`` (chunk k-1, or the anneal checkpoint)."""
+    start, stop = chunk_bounds(cfg)[k]
+    _advance(cfg, twin_path, chain, previous, start, stop, out, f"chunk {k}")
+
+
+def _errors(mean, rms, truth, observed) -> dict:
+    err = mean - truth
+    return {
+        "rmse_observed": float(np.sqrt(np.mean(err[:, observed] ** 2))) if observed.any() else None,
+        "rmse_unobserved": float(np.sqrt(np.mean(err[:, ~observed] ** 2))) if (~observed).any() else None,
+        "coverage_1sigma": float(np.mean(np.abs(err) <= rms)),
+        "mean_rms": float(rms.mean()),
+    }
+
+
+def _param_stats(problem: Problem, mom: Moments, twin: TwinData) -> dict:
+    s = (problem.m + 1) * problem.D
+    out = {}
+    for k, name in enumerate(problem.model.param_names):
+        out[f"{name}_mean"] = float(mom.mean[s + k])
+        out[f"{name}_sd"] = float(mom.rms[s + k])
+        out[f"{name}_true"] = float(twin.params[k])
+    return out
+
+
+def chain_summary(cfg: ExperimentConfig, twin_path: Path, checkpoints: list[Path], out: Path) -> None:
+    """One chain's results (from its last checkpoint) and its action and acceptance."""
+    data = storage.load_twin(twin_path)
+    problem = make_problem(cfg, data)
+    state, trace, _ = storage.load_checkpoint(checkpoints[-1])
+    m1, D = problem.m + 1, problem.D
+    mom = state.moments
+    seconds = sum(storage.load_checkpoint_info(p)["seconds"] for p in checkpoints)
+    summary = {
+        **_param_stats(problem, mom, data),
+        **_errors(mom.mean[: m1 * D].reshape(m1, D), mom.rms[: m1 * D].reshape(m1, D), data.truth[:m1],
+                  problem.observed),  # fmt: skip
+        "final_action": float(trace.action[-1]) if trace.action.size else None,
+        "mean_action_last_chunk": float(trace.action.mean()) if trace.action.size else None,
+        "accept_last_chunk": dict(zip(("observed", "unobserved", "parameters"),
+                                      np.nanmean(trace.accept, axis=0).tolist())) if trace.accept.size else None,
+        "sweeps_recorded": int(mom.count),
+        "seconds": seconds,
+    }  # fmt: skip
+    out.write_text(json.dumps(summary, indent=2) + "\n")
+
+
+def merge(cfg: ExperimentConfig, twin_path: Path, last_checkpoints: list[Path], out: Path) -> None:
+    """Merge the chains' moment accumulators exactly (each chain's last checkpoint holds
+    the accumulators over all its recorded sweeps)."""
+    problem = make_problem(cfg, storage.load_twin(twin_path))
+    mom = merge_all([storage.load_checkpoint(p)[0].moments for p in last_checkpoints])
+    storage.save_accumulators(out, mom, problem.m + 1, problem.D, problem.model.param_names)
+
+
+def forecast(cfg: ExperimentConfig, twin_path: Path, posterior: Path, checkpoints: list[Path], out: Path) -> None:
+    """RK4 forecast over the prediction window from every stored end state, and from the mean."""
+    data = storage.load_twin(twin_path)
+    problem = make_problem(cfg, data)
+    steps = data.truth.shape[0] - (problem.m + 1)
+    if steps < 1:
+        raise ValueError("twin.m_pred: no prediction window to forecast (m_pred = 0)")
+    mom = storage.load_accumulators(posterior)
+    s = (problem.m + 1) * problem.D
+    traces = [storage.load_checkpoint(p)[1] for p in checkpoints]
+    end_x = np.concatenate([t.end_x for t in traces])
+    end_p = np.concatenate([t.end_params for t in traces])
+    fc = run_forecast(problem.model, end_x, end_p, problem.dt, steps, mean_x=mom.mean[s - problem.D: s],
+                      mean_params=mom.mean[s:])  # fmt: skip
+    storage.save_forecast(out, fc, data.t[problem.m:])
+    log.info("forecast: %d members x %d steps -> %s", end_x.shape[0], steps, out)
+
+
+def summarize(cfg: ExperimentConfig, twin_path: Path, posterior: Path, forecast_path: Path | None,
+              chain_summaries: list[Path], moments_out: Path, summary_out: Path) -> None:  # fmt: skip
+    """``moments.zarr`` over both windows and ``summary.json``."""
+    data = storage.load_twin(twin_path)
+    problem = make_problem(cfg, data)
+    m1, D = problem.m + 1, problem.D
+    mom = storage.load_accumulators(posterior)
+    fields = {name: getattr(mom, name)[: m1 * D].reshape(m1, D) for name in storage.MOMENT_FIELDS}
+    from_mean = None
+    summary_fc = {}
+    if forecast_path is not None:
+        fc = storage.load_forecast(forecast_path)
+        fields = {k: np.concatenate([v, fc[k][1:]]) for k, v in fields.items()}
+        from_mean = fc["from_mean"][1:]
+        truth = data.truth[m1:]
+        summary_fc = {
+            "forecast_rmse_ensemble": float(np.sqrt(np.mean((fc["mean"][1:] - truth) ** 2))),
+            "forecast_rmse_from_mean": float(np.sqrt(np.mean((from_mean - truth) ** 2))),
+            "forecast_rms_growth": float(fc["rms"][-1].mean() / fc["rms"][0].mean()),
+        }
+    params = {n: (float(mom.mean[m1 * D + k]), float(mom.rms[m1 * D + k]))
+              for k, n in enumerate(problem.model.param_names)}  # fmt: skip
+    storage.save_moments(moments_out, fields, data.t, m1, from_mean, params)
+    chains = [json.loads(Path(p).read_text()) for p in chain_summaries]
+    summary = {
+        "experiment": cfg.experiment,
+        **_param_stats(problem, mom, data),
+        **_errors(fields["mean"][:m1], fields["rms"][:m1], data.truth[:m1], problem.observed),
+        **summary_fc,
+        "chains": len(chains),
+        "sweeps_recorded": int(mom.count),
+        "sampling_seconds": float(sum(c["seconds"] for c in chains)),
+        "wall_seconds": float(time.time() - storage.load_twin_attrs(twin_path)["started"]),
+        "per_chain": chains,
+    }
+    summary_out.write_text(json.dumps(summary, indent=2) + "\n")
+    log.info("summary: %s", {k: v for k, v in summary.items() if k != "per_chain"})
+
+
+def figure(cfg: ExperimentConfig, twin_path: Path, moments: Path, component: int, out: Path) -> None:
+    """The paper's Figure 2/3 layout for one component, as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from depi.plots import component_figure
+
+    fig = component_figure(storage.load_moments(moments), storage.load_twin(twin_path), component)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
+# The Snakemake entry point ---------------------------------------------------------------------
+def from_snakemake(smk) -> None:
+    """Run the step named by the rule, with the rule's named inputs, outputs and log.
+
+    Zarr stores appear in rules as their ``zarr.json`` marker (:func:`storage.marker`).
+    """
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s", force=True,
+                        handlers=[logging.FileHandler(smk.log[0]), logging.StreamHandler()])  # fmt: skip
+    cfg = from_dict(dict(smk.config))
+    i, o, w, st = smk.input, smk.output, smk.wildcards, storage.store_of
+    rule = smk.rule
+    if rule == "twin":
+        twin(cfg, st(o.twin))
+    elif rule == "anneal":
+        anneal(cfg, st(i.twin), int(w.chain), st(o.state))
+    elif rule == "chunk":
+        chunk(cfg, st(i.twin), int(w.chain), int(w.k), st(i.previous), st(o.state))
+    elif rule == "chain_summary":
+        chain_summary(cfg, st(i.twin), [st(p) for p in i.checkpoints], Path(o.summary))
+    elif rule == "merge":
+        merge(cfg, st(i.twin), [st(p) for p in i.last], st(o.posterior))
+    elif rule == "forecast":
+        forecast(cfg, st(i.twin), st(i.posterior), [st(p) for p in i.checkpoints], st(o.forecast))
+    elif rule == "summarize":
+        fc = st(i.forecast) if "forecast" in i.keys() else None
+        summarize(cfg, st(i.twin), st(i.posterior), fc, [Path(p) for p in i.chains], st(o.moments), Path(o.summary))
+    elif rule == "figure":
+        figure(cfg, st(i.twin), st(i.moments), int(w.component), Path(o.figure))
+    else:
+        raise ValueError(f"rule: no depi step for rule {rule!r}")

@@ -1,0 +1,199 @@
+"""The Snakemake workflow end to end on config/test.yaml, a real SIGKILL and resume,
+lint, report, and schema rejection of bad configs."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+import zarr
+
+ROOT = Path(__file__).resolve().parents[1]
+SNAKEMAKE = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile")]
+
+
+def snakemake(workdir, *args, check=True, **kw):
+    """Run snakemake in ``workdir`` (a fresh results tree) with the repository's workflow
+    and its default profile, as `snakemake --cores 2 ...` from the repository root would."""
+    cmd = [*SNAKEMAKE, "--directory", str(workdir), "--workflow-profile", str(ROOT / "workflow/profiles/default"),
+           *args]  # fmt: skip
+    out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, **kw)
+    if check and out.returncode != 0:
+        raise AssertionError(f"snakemake failed ({out.returncode}):\n{out.stdout[-3000:]}\n{out.stderr[-5000:]}")
+    return out
+
+
+@pytest.fixture(scope="module")
+def test_run(tmp_path_factory):
+    workdir = tmp_path_factory.mktemp("wf")
+    t0 = time.perf_counter()
+    snakemake(workdir, "--cores", "2", "--configfile", str(ROOT / "config/test.yaml"))
+    return workdir / "results" / "test", time.perf_counter() - t0
+
+
+def test_outputs(test_run):
+    import xarray as xr
+
+    root, seconds = test_run
+    cfg = yaml.safe_load((ROOT / "config/test.yaml").read_text())
+    summary = json.loads((root / "summary.json").read_text())
+    for key in ("f_mean", "f_sd", "rmse_observed", "rmse_unobserved", "coverage_1sigma", "chains",
+                "sweeps_recorded", "wall_seconds"):  # fmt: skip
+        assert key in summary, key
+    assert summary["chains"] == cfg["run"]["chains"] == len(summary["per_chain"])
+    assert summary["sweeps_recorded"] == cfg["run"]["chains"] * cfg["run"]["record_sweeps"]
+    assert summary["rmse_observed"] < cfg["twin"]["sigma"]  # better than the raw observations
+    assert 0 < summary["wall_seconds"] < seconds + 1
+    ds = xr.open_zarr(root / "moments.zarr", consolidated=False)
+    T = cfg["twin"]["m"] + cfg["twin"]["m_pred"] + 1
+    for name in ("mean", "rms", "skewness", "kurtosis"):
+        assert ds[name].dims == ("time", "component") and ds[name].shape == (T, cfg["model"]["D"])
+    np.testing.assert_allclose(ds["time"].values[[0, -1]], [0.0, 6.0])
+    # The prediction window's spread grows (chaos), and it is finite everywhere.
+    rms = ds["rms"].values
+    assert np.isfinite(rms).all() and rms[-1].mean() > 2 * rms[cfg["twin"]["m"]].mean()
+    for a in (0, 19):
+        assert (root / "figures" / f"x{a:02d}.png").stat().st_size > 10_000
+    for chain in range(cfg["run"]["chains"]):
+        log = (root / "logs" / f"chain_{chain:02d}" / "anneal.log").read_text()
+        assert "sweeps/s" in log and "beta" in log and "A0" in log
+
+
+def test_second_run_does_nothing(test_run):
+    root, _ = test_run
+    out = snakemake(root.parent.parent, "--cores", "2", "--configfile", str(ROOT / "config/test.yaml"), "-n")
+    assert "Nothing to be done" in out.stdout + out.stderr
+
+
+def test_report(test_run):
+    root, _ = test_run
+    report = root / "report.html"
+    snakemake(root.parent.parent, "--configfile", str(ROOT / "config/test.yaml"), "--report", str(report))
+    text = report.read_text(errors="replace")
+    assert report.stat().st_size > 100_000 and "x19.png" in text and "summary.json" in text
+
+
+def test_lint_is_clean():
+    out = subprocess.run([*SNAKEMAKE, "--lint", "--configfile", str(ROOT / "config/test.yaml")], cwd=ROOT,
+                         capture_output=True, text=True)  # fmt: skip
+    assert out.returncode == 0 and "Lints for" not in out.stdout + out.stderr, out.stdout + out.stderr
+
+
+RESUME_CONFIG = {
+    "experiment": "resume",
+    "sampler": {"anneal_sweeps": 3000, "settle_sweeps": 1000, "thin": 50, "end_stride": 50},
+    "run": {"record_sweeps": 60_000, "chunks": 3, "chains": 2},
+    "twin": {"m_pred": 10},
+}
+
+
+def _wait_for(predicate, timeout, proc):
+    t0 = time.time()
+    while not predicate():
+        if proc.poll() is not None:
+            raise AssertionError(f"snakemake ended early: {proc.stdout.read()[-3000:]}")
+        if time.time() - t0 > timeout:
+            raise AssertionError("timed out waiting")
+        time.sleep(0.05)
+
+
+def test_sigkill_mid_chunk_then_resume_is_bit_identical(tmp_path):
+    cfg = tmp_path / "resume.yaml"
+    cfg.write_text(yaml.safe_dump(RESUME_CONFIG))
+    ref, killed = tmp_path / "ref", tmp_path / "killed"
+    snakemake(ref, "--cores", "2", "--configfile", str(cfg))
+
+    cmd = [*SNAKEMAKE, "--directory", str(killed), "--workflow-profile", str(ROOT / "workflow/profiles/default"),
+           "--cores", "2", "--configfile", str(cfg)]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)  # fmt: skip
+    chains = killed / "results" / "resume" / "chains" / "chain_00"
+    log = killed / "results" / "resume" / "logs" / "chain_00" / "chunk_0001.log"
+    try:
+        _wait_for(lambda: log.exists() and "sweeps" in log.read_text(), 120, proc)
+        time.sleep(0.3)
+        assert not (chains / "chunk_0001.zarr" / "zarr.json").exists(), "chunk finished before the kill"
+        os.killpg(proc.pid, signal.SIGKILL)  # snakemake and its running jobs, like a lost node
+    finally:
+        proc.wait()
+    done_before = {p: p.stat().st_mtime_ns for p in killed.glob("results/resume/chains/*/*.zarr/zarr.json")}
+    assert chains / "chunk_0000.zarr" / "zarr.json" in done_before
+    assert chains / "chunk_0001.zarr" / "zarr.json" not in done_before
+
+    out = snakemake(killed, "--cores", "2", "--configfile", str(cfg))  # the documented command, again
+    for p, mtime in done_before.items():
+        assert p.stat().st_mtime_ns == mtime, f"{p} was recomputed"
+    assert not list(killed.glob("results/resume/chains/*/.*tmp-*")), "temporary stores left behind"
+    a = zarr.open_group(ref / "results/resume/moments.zarr", mode="r")
+    b = zarr.open_group(killed / "results/resume/moments.zarr", mode="r")
+    for name in ("mean", "rms", "skewness", "kurtosis", "forecast_from_mean"):
+        np.testing.assert_array_equal(a[name][...], b[name][...], err_msg=name)
+    sa = json.loads((ref / "results/resume/summary.json").read_text())
+    sb = json.loads((killed / "results/resume/summary.json").read_text())
+    assert (sa["f_mean"], sa["f_sd"]) == (sb["f_mean"], sb["f_sd"])
+
+
+def test_changed_config_refuses_to_continue_old_chain(tmp_path):
+    cfg = tmp_path / "a.yaml"
+    small = {"experiment": "change", "sampler": {"anneal_sweeps": 200, "settle_sweeps": 100},
+             "run": {"record_sweeps": 400, "chunks": 2, "chains": 1}, "twin": {"m_pred": 4}}  # fmt: skip
+    cfg.write_text(yaml.safe_dump(small))
+    snakemake(tmp_path, "--cores", "2", "--configfile", str(cfg), "--until", "anneal")
+    small["action"] = {"Rf": 50.0}
+    cfg.write_text(yaml.safe_dump(small))
+    out = snakemake(tmp_path, "--cores", "2", "--configfile", str(cfg), check=False)
+    assert out.returncode != 0
+    assert "written with a different configuration (action changed)" in out.stdout + out.stderr
+
+
+@pytest.mark.parametrize(
+    "patch, needle",
+    [
+        ({"sampler": {"beta0": 0}}, "beta0"),
+        ({"sampler": {"anneal": 5}}, "anneal"),
+        ({"action": {"Rm": "eight"}}, "Rm"),
+        ({"run": {"chains": 0}}, "chains"),
+        ({"color": "red"}, "color"),
+        ({"action": {"measurement": "cauchy"}}, "measurement"),
+    ],
+)
+def test_schema_rejects_bad_config(tmp_path, patch, needle):
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(yaml.safe_dump(patch))
+    out = snakemake(tmp_path, "--cores", "1", "-n", "--configfile", str(cfg), check=False)
+    assert out.returncode != 0
+    text = out.stdout + out.stderr
+    assert needle in text and ("ValidationError" in text or "WorkflowError" in text), text[-2000:]
+
+
+def test_default_config_is_the_papers():
+    from depi.config import from_dict, load
+
+    cfg = load(ROOT / "config/config.yaml")
+    defaults = from_dict({})
+    assert (cfg.twin, cfg.action, cfg.sampler, cfg.run) == (defaults.twin, defaults.action, defaults.sampler,
+                                                            defaults.run)  # fmt: skip
+    assert (cfg.model.D, cfg.twin.m, cfg.twin.dt, cfg.twin.params["f"], cfg.twin.sigma) == (20, 80, 0.05, 8.17, 0.353)
+    assert cfg.twin.observed == (0, 3, 5, 8, 10, 13, 15, 18) and cfg.twin.obs_stride == 2
+    assert (cfg.action.Rm, cfg.action.Rf, cfg.sampler.beta0) == (8.0, 100.0, 0.01)
+    assert (cfg.sampler.anneal_sweeps, cfg.sampler.settle_sweeps, cfg.run.record_sweeps) == (200_000, 100_000,
+                                                                                           1_200_000)  # fmt: skip
+    assert cfg.twin.m_pred * cfg.twin.dt == pytest.approx(2.0) and cfg.run.chains == 4
+
+
+def test_depi_config_names_bad_keys():
+    from depi.config import from_dict
+
+    with pytest.raises(ValueError, match=r"sampler\.beta0: .*0\.0"):
+        from_dict({"sampler": {"beta0": 0.0}})
+    with pytest.raises(ValueError, match=r"run\.chunks: must be an integer"):
+        from_dict({"run": {"chunks": 1.5}})
+    with pytest.raises(ValueError, match=r"extra: unknown top-level key"):
+        from_dict({"extra": 1})

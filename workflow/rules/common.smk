@@ -1,0 +1,62 @@
+# Config validation and path helpers shared by the rules.
+from snakemake.utils import validate
+
+from depi.config import from_dict
+from depi.storage import marker
+
+validate(config, "../schemas/config.schema.yaml")
+CFG = from_dict(config)  # validates again, into depi's frozen dataclasses
+
+RESULTS = f"results/{CFG.experiment}"
+CHAINS = list(range(CFG.run.chains))
+CHUNKS = list(range(CFG.run.chunks))
+HAS_PREDICTION = CFG.twin.m_pred > 0
+COMPONENTS = list(range(CFG.model.D)) if CFG.figures.components == "all" else list(CFG.figures.components)
+
+
+wildcard_constraints:
+    chain=r"\d{2}",
+    k=r"\d{4}",
+    component=r"\d{2}",
+
+
+def store(name):
+    """A zarr store under RESULTS, named by its zarr.json (written last, atomically)."""
+    return marker(f"{RESULTS}/{name}")
+
+
+def anneal_store(chain):
+    return store(f"chains/chain_{chain}/anneal.zarr")
+
+
+def chunk_store(chain, k):
+    return store(f"chains/chain_{chain}/chunk_{int(k):04d}.zarr")
+
+
+def previous_store(wildcards):
+    k = int(wildcards.k)
+    return anneal_store(wildcards.chain) if k == 0 else chunk_store(wildcards.chain, k - 1)
+
+
+def chain_stores(wildcards):
+    return [anneal_store(wildcards.chain)] + [chunk_store(wildcards.chain, k) for k in CHUNKS]
+
+
+def chain_ids():
+    return [f"{c:02d}" for c in CHAINS]
+
+
+def final_outputs():
+    out = [store("moments.zarr"), f"{RESULTS}/summary.json"]
+    out += [f"{RESULTS}/figures/x{a:02d}.png" for a in COMPONENTS]
+    return out
+
+
+# Sweep rate measured by benchmarks/bench_sampler.py: about 11,000 sweeps/s for
+# (m+1) D = 1620 sites, i.e. about 55 ns per site and sweep.
+SECONDS_PER_SITE_SWEEP = 55e-9
+
+
+def sampling_minutes(sweeps, safety=3.0):
+    sites = (CFG.twin.m + 1) * CFG.model.D
+    return max(5, int(safety * sweeps * sites * SECONDS_PER_SITE_SWEEP / 60) + 5)

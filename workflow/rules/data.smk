@@ -1,0 +1,14 @@
+rule twin:
+    """Twin data: RK4 truth after spin-up, noisy observations of it."""
+    output:
+        twin=store("twin.zarr"),
+    log:
+        f"{RESULTS}/logs/twin.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    conda:
+        "../envs/depi.yaml"
+    script:
+        "../scripts/step.py"

@@ -1,0 +1,54 @@
+rule anneal:
+    """Burn-in of one chain: annealing beta0 -> 1, then settling at beta = 1."""
+    input:
+        twin=store("twin.zarr"),
+    output:
+        state=store("chains/chain_{chain}/anneal.zarr"),
+    log:
+        f"{RESULTS}/logs/chain_{{chain}}/anneal.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=sampling_minutes(CFG.sampler.burnin_sweeps),
+    conda:
+        "../envs/depi.yaml"
+    script:
+        "../scripts/step.py"
+
+
+rule chunk:
+    """Recording chunk k of one chain, continuing from chunk k-1 (or the burn-in)."""
+    input:
+        twin=store("twin.zarr"),
+        previous=previous_store,
+    output:
+        state=store("chains/chain_{chain}/chunk_{k}.zarr"),
+    log:
+        f"{RESULTS}/logs/chain_{{chain}}/chunk_{{k}}.log",
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=sampling_minutes(CFG.run.record_sweeps / CFG.run.chunks),
+    conda:
+        "../envs/depi.yaml"
+    script:
+        "../scripts/step.py"
+
+
+rule chain_summary:
+    """One chain's estimates, action and acceptance."""
+    input:
+        twin=store("twin.zarr"),
+        checkpoints=chain_stores,
+    output:
+        summary=f"{RESULTS}/chains/chain_{{chain}}/summary.json",
+    log:
+        f"{RESULTS}/logs/chain_{{chain}}/summary.log",
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=5,
+    conda:
+        "../envs/depi.yaml"
+    script:
+        "../scripts/step.py"

@@ -1,0 +1,93 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+description: >
+  depi experiment configuration. Defaults are the paper's main experiment
+  (config/config.yaml writes them all out).
+type: object
+additionalProperties: false
+properties:
+  experiment:
+    type: string
+    pattern: "^[A-Za-z0-9_.-]+$"
+    description: results go to results/<experiment>/
+    default: paper
+  model:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      name: {type: string, enum: [lorenz96, linear], default: lorenz96}
+      D: {type: integer, minimum: 3, default: 20, description: state dimension}
+      bounds:
+        type: object
+        description: uniform prior support per parameter name, [low, high]
+        additionalProperties:
+          type: array
+          items: {type: number}
+          minItems: 2
+          maxItems: 2
+  twin:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      params:
+        type: object
+        description: true parameter values by name
+        additionalProperties: {type: number}
+        default: {f: 8.17}
+      dt: {type: number, exclusiveMinimum: 0, default: 0.05}
+      m: {type: integer, minimum: 1, default: 80, description: assimilation steps (0 <= n <= m)}
+      m_pred: {type: integer, minimum: 0, default: 40, description: prediction steps after t_m}
+      spinup_steps: {type: integer, minimum: 0, default: 2000}
+      sigma: {type: number, minimum: 0, default: 0.353, description: observation noise sd}
+      observed:
+        type: array
+        items: {type: integer, minimum: 0}
+        minItems: 1
+        uniqueItems: true
+        default: [0, 3, 5, 8, 10, 13, 15, 18]
+      obs_stride: {type: integer, minimum: 1, default: 2, description: observe every obs_stride-th n}
+      seed: {type: integer, minimum: 0, default: 2026}
+  action:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      Rm: {type: number, exclusiveMinimum: 0, default: 8.0}
+      Rf: {type: number, exclusiveMinimum: 0, default: 100.0}
+      measurement: {type: string, enum: [gaussian, lorentzian], default: gaussian}
+  sampler:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      beta0: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.01}
+      anneal_sweeps: {type: integer, minimum: 0, default: 200000}
+      settle_sweeps: {type: integer, minimum: 0, default: 100000}
+      thin: {type: integer, minimum: 1, default: 500, description: keep every thin-th recorded path}
+      end_stride: {type: integer, minimum: 1, default: 100, description: keep every end_stride-th end state}
+      trace_stride: {type: integer, minimum: 1, default: 100}
+      adapt_every: {type: integer, minimum: 1, default: 100}
+      adapt_gain: {type: number, exclusiveMinimum: 0, default: 1.0}
+      target_accept: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.4}
+      initial_step: {type: number, exclusiveMinimum: 0, default: 0.5}
+  run:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      record_sweeps: {type: integer, minimum: 1, default: 1200000}
+      chunks: {type: integer, minimum: 1, default: 4, description: recording chunks per chain (resume points)}
+      chains: {type: integer, minimum: 1, default: 4}
+      seed: {type: integer, minimum: 0, default: 1, description: root seed; chains get spawned seeds}
+  figures:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      components:
+        description: components to plot, or "all"
+        default: [0, 19]
+        oneOf:
+          - {type: array, items: {type: integer, minimum: 0}}
+          - {const: all}
