@@ -40,5 +40,9 @@ run:
   chunks: 4
   chains: 4
   seed: 1
+recording:
+  enabled: true
+  path_every: 1000
+  moments_every: 50000
 figures:
   components: [0, 19]

@@ -29,6 +29,10 @@ sampler:
   adapt_gain: 1.0
   target_accept: 0.4
   initial_step: 0.5
+recording:
+  enabled: true
+  path_every: 100
+  moments_every: 1000
 figures:
   components: [0, 19]
 run:

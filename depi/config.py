@@ -56,6 +56,23 @@ class FiguresConfig:
 
 
 @dataclass(frozen=True)
+class RecordingConfig:
+    """Rerun recordings of the evolving paths (see depi.recording)."""
+
+    enabled: bool = True
+    path_every: int = 1000  # sweeps between path snapshots
+    moments_every: int = 50_000  # recorded sweeps between running mean/RMS refreshes
+
+    def __post_init__(self):
+        if not isinstance(self.enabled, bool):
+            raise ValueError(f"enabled: must be true or false, got {self.enabled!r}")
+        for name in ("path_every", "moments_every"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name}: must be an integer >= 1, got {v!r}")
+
+
+@dataclass(frozen=True)
 class ExperimentConfig:
     experiment: str = "paper"
     model: ModelConfig = field(default_factory=ModelConfig)
@@ -64,6 +81,7 @@ class ExperimentConfig:
     sampler: SamplerSettings = field(default_factory=SamplerSettings)
     run: RunConfig = field(default_factory=RunConfig)
     figures: FiguresConfig = field(default_factory=FiguresConfig)
+    recording: RecordingConfig = field(default_factory=RecordingConfig)
 
     def __post_init__(self):
         if self.run.chunks < 1 or self.run.chains < 1 or self.run.record_sweeps < 1:
@@ -84,6 +102,7 @@ _SECTIONS = {
     "sampler": SamplerSettings,
     "run": RunConfig,
     "figures": FiguresConfig,
+    "recording": RecordingConfig,
 }
 
 

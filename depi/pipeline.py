@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from depi import storage
+from depi import recording, storage
 from depi.config import ExperimentConfig, from_dict
 from depi.forecast import forecast as run_forecast
 from depi.models import get_model
@@ -96,8 +96,9 @@ def twin(cfg: ExperimentConfig, out: Path) -> None:
              int(data.obs.mask.sum()), out)  # fmt: skip
 
 
-def _advance(cfg, twin_path, chain, previous, start, stop, out, name) -> None:
-    problem = make_problem(cfg, storage.load_twin(twin_path))
+def _advance(cfg, twin_path, chain, previous, start, stop, out, name, recording_out=None) -> None:
+    data = storage.load_twin(twin_path)
+    problem = make_problem(cfg, data)
     fp = fingerprint(cfg)
     if previous is None:
         state = init_state(problem, cfg.sampler, chain_seed(cfg, chain))
@@ -116,24 +117,41 @@ def _advance(cfg, twin_path, chain, previous, start, stop, out, name) -> None:
         raise ValueError(f"{previous}: checkpoint ends at sweep {state.sweep}, {name} starts at {start} "
                          "(were run.chunks or run.record_sweeps changed?)")  # fmt: skip
     log.info("%s: chain %d, sweeps %d..%d", name, chain, start, stop)
+    rec = cfg.recording if recording_out is not None else None
     t0 = time.perf_counter()
-    trace = sample(problem, cfg.sampler, state, stop - start, progress=_progress_logger(f"chain {chain} {name}"))
+    trace = sample(problem, cfg.sampler, state, stop - start, progress=_progress_logger(f"chain {chain} {name}"),
+                   snapshot_every=rec.path_every if rec else 0, moments_every=rec.moments_every if rec else 0)  # fmt: skip
     seconds = time.perf_counter() - t0
     info = {"chain": chain, "step": name, "start": start, "stop": stop, "seconds": seconds, "fingerprint": fp}
+    if rec is not None:
+        t1 = time.perf_counter()
+        recording.write(recording_out, experiment=cfg.experiment, chain=chain, obs=data.obs, truth=data.truth,
+                        trace=trace, param_names=problem.model.param_names, with_blueprint=previous is None)  # fmt: skip
+        info["recording_seconds"] = time.perf_counter() - t1
+        log.info("%s: recording of %d path snapshots in %.2f s -> %s", name, trace.snap_sweep.size,
+                 info["recording_seconds"], recording_out)  # fmt: skip
     storage.save_checkpoint(out, state, trace, cfg.sampler, info)
     log.info("%s: chain %d done in %.1f s (%.0f sweeps/s) -> %s", name, chain, seconds,
              (stop - start) / max(seconds, 1e-9), out)  # fmt: skip
 
 
-def anneal(cfg: ExperimentConfig, twin_path: Path, chain: int, out: Path) -> None:
-    """The burn-in: annealing beta0 -> 1, then settling at beta = 1 (step sizes adapt)."""
-    _advance(cfg, twin_path, chain, None, 0, cfg.sampler.burnin_sweeps, out, "anneal")
+def anneal(cfg: ExperimentConfig, twin_path: Path, chain: int, out: Path, recording_out: Path | None = None) -> None:
+    """The burn-in: annealing beta0 -> 1, then settling at beta = 1 (step sizes adapt).
+    With ``recording_out``, also the rerun recording of it."""
+    _advance(cfg, twin_path, chain, None, 0, cfg.sampler.burnin_sweeps, out, "anneal", recording_out)
 
 
-def chunk(cfg: ExperimentConfig, twin_path: Path, chain: int, k: int, previous: Path, out: Path) -> None:
+def chunk(cfg: ExperimentConfig, twin_path: Path, chain: int, k: int, previous: Path, out: Path,
+          recording_out: Path | None = None) -> None:  # fmt: skip
     """Recording chunk k, continuing from ``previous`` (chunk k-1, or the anneal checkpoint)."""
     start, stop = chunk_bounds(cfg)[k]
-    _advance(cfg, twin_path, chain, previous, start, stop, out, f"chunk {k}")
+    _advance(cfg, twin_path, chain, previous, start, stop, out, f"chunk {k}", recording_out)
+
+
+def merge_recordings(parts: list[Path], out: Path) -> None:
+    """One .rrd per chain from its jobs' recordings."""
+    recording.merge(parts, out)
+    log.info("recording: merged %d parts -> %s (%.1f MB)", len(parts), out, out.stat().st_size / 1e6)
 
 
 def _errors(mean, rms, truth, observed) -> dict:
@@ -259,6 +277,10 @@ def figure(cfg: ExperimentConfig, twin_path: Path, moments: Path, component: int
 
 
 # The Snakemake entry point ---------------------------------------------------------------------
+def _optional(files, name: str) -> Path | None:
+    return Path(getattr(files, name)) if name in files.keys() else None
+
+
 def from_snakemake(smk) -> None:
     """Run the step named by the rule, with the rule's named inputs, outputs and log.
 
@@ -272,9 +294,11 @@ def from_snakemake(smk) -> None:
     if rule == "twin":
         twin(cfg, st(o.twin))
     elif rule == "anneal":
-        anneal(cfg, st(i.twin), int(w.chain), st(o.state))
+        anneal(cfg, st(i.twin), int(w.chain), st(o.state), _optional(o, "recording"))
     elif rule == "chunk":
-        chunk(cfg, st(i.twin), int(w.chain), int(w.k), st(i.previous), st(o.state))
+        chunk(cfg, st(i.twin), int(w.chain), int(w.k), st(i.previous), st(o.state), _optional(o, "recording"))
+    elif rule == "chain_recording":
+        merge_recordings([Path(p) for p in i.parts], Path(o.recording))
     elif rule == "chain_summary":
         chain_summary(cfg, st(i.twin), [st(p) for p in i.checkpoints], Path(o.summary))
     elif rule == "merge":

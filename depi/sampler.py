@@ -136,18 +136,33 @@ class Trace:
     accept: np.ndarray  # (nt, 3) acceptance since the previous trace point:
     #                     observed components, unobserved components, parameters
     params: np.ndarray  # (nt, K)
+    # For recordings only (empty unless asked for): path snapshots every
+    # ``snapshot_every`` sweeps, and the running mean and RMS every ``moments_every``
+    # recorded sweeps.
+    snap_sweep: np.ndarray  # (nq,) int64
+    snap_path: np.ndarray  # (nq, m+1, D)
+    snap_params: np.ndarray  # (nq, K)
+    mom_sweep: np.ndarray  # (nr,) int64, the last sweep included
+    mom_mean: np.ndarray  # (nr, m+1, D)
+    mom_rms: np.ndarray  # (nr, m+1, D)
 
     @classmethod
-    def allocate(cls, problem: Problem, settings: SamplerSettings, start: int, stop: int) -> Trace:
+    def allocate(cls, problem: Problem, settings: SamplerSettings, start: int, stop: int,
+                 snapshot_every: int = 0, moments_every: int = 0) -> Trace:  # fmt: skip
         ns = settings.recorded_between(start, stop, settings.thin)
         ne = settings.recorded_between(start, stop, settings.end_stride)
-        nt = stop // settings.trace_stride - start // settings.trace_stride
+        nt = _multiples(start, stop, settings.trace_stride)
+        nq = _multiples(start, stop, snapshot_every)
+        nr = _multiples(max(start, settings.burnin_sweeps) - settings.burnin_sweeps,
+                        max(stop, settings.burnin_sweeps) - settings.burnin_sweeps, moments_every)  # fmt: skip
         m1, D, K = problem.m + 1, problem.D, problem.K
         return cls(
             np.zeros(ns, np.int64), np.zeros((ns, m1, D)), np.zeros((ns, K)),
             np.zeros(ne, np.int64), np.zeros((ne, D)), np.zeros((ne, K)),
             np.zeros(nt, np.int64), np.zeros(nt), np.zeros(nt), np.zeros(nt),
             np.zeros((nt, 3)), np.zeros((nt, K)),
+            np.zeros(nq, np.int64), np.zeros((nq, m1, D)), np.zeros((nq, K)),
+            np.zeros(nr, np.int64), np.zeros((nr, m1, D)), np.zeros((nr, m1, D)),
         )  # fmt: skip
 
     @classmethod
@@ -158,6 +173,11 @@ class Trace:
     def action(self) -> np.ndarray:
         """A0 at beta = 1 at each trace point."""
         return self.action_meas + self.action_model
+
+
+def _multiples(start: int, stop: int, stride: int) -> int:
+    """How many s in [start, stop) have (s + 1) % stride == 0 (none if stride is 0)."""
+    return stop // stride - start // stride if stride > 0 else 0
 
 
 def init_state(problem: Problem, settings: SamplerSettings, seed) -> ChainState:
@@ -207,19 +227,25 @@ def sample(
     n_sweeps: int,
     progress: Callable[[Progress], None] | None = None,
     progress_seconds: float = 10.0,
+    snapshot_every: int = 0,
+    moments_every: int = 0,
 ) -> Trace:
     """Run ``n_sweeps`` sweeps, updating ``state`` in place; return what they produced.
 
     The work is done by the model's jitted ``run_sweeps`` kernel in blocks, so that
     ``progress`` can be called about every ``progress_seconds``; the blocks do not
     change the result, which depends only on the state and the number of sweeps.
+    ``snapshot_every`` and ``moments_every`` (0: off) fill the trace's recording-only
+    arrays; they do not change the chain either.
     """
     _check_int("n_sweeps", n_sweeps, 0)
+    _check_int("snapshot_every", snapshot_every, 0)
+    _check_int("moments_every", moments_every, 0)
     path = problem.check_path(state.path, "state.path")
     params = problem.check_params(state.params, "state.params")
     state.path, state.params = path, params
     start, stop = state.sweep, state.sweep + n_sweeps
-    trace = Trace.allocate(problem, settings, start, stop)
+    trace = Trace.allocate(problem, settings, start, stop, snapshot_every, moments_every)
 
     m1, D = problem.m + 1, problem.D
     Fc, g = np.empty((m1, D)), np.empty((m1 - 1, D))
@@ -232,7 +258,9 @@ def sample(
     mom = state.moments
     count = np.array([mom.count], np.int64)
     zbuf = np.empty(mom.mean.shape[0])
-    cursor = np.zeros(3, np.int64)
+    cursor = np.zeros(4, np.int64)
+    burnin = settings.burnin_sweeps
+    n_mom = 0
 
     block = 1000
     t_start = time.perf_counter()
@@ -240,6 +268,10 @@ def sample(
     done = start
     while done < stop:
         n = min(block, stop - done)
+        if moments_every > 0 and done + n > burnin:
+            # End the block where the running moments are to be copied out.
+            next_copy = burnin + ((max(done, burnin) - burnin) // moments_every + 1) * moments_every
+            n = min(n, next_copy - done)
         t0 = time.perf_counter()
         kernels.run_sweeps(
             path, params, state.step_path, state.step_params,
@@ -257,10 +289,17 @@ def sample(
             trace.end_x, trace.end_params, trace.end_sweep,
             trace.trace_sweep, trace.beta, trace.action_meas, trace.action_model,
             trace.accept, trace.params,
+            snapshot_every, trace.snap_sweep, trace.snap_path, trace.snap_params,
             state.accept_window, cursor,
         )  # fmt: skip
         elapsed = time.perf_counter() - t0
         done += n
+        if moments_every > 0 and done > burnin and (done - burnin) % moments_every == 0:
+            m_count = float(count[0])
+            trace.mom_sweep[n_mom] = done - 1
+            trace.mom_mean[n_mom] = mom.mean[: m1 * D].reshape(m1, D)
+            trace.mom_rms[n_mom] = np.sqrt(mom.m2[: m1 * D] / m_count).reshape(m1, D)
+            n_mom += 1
         # Aim for blocks of about a second, so progress and interrupts stay responsive.
         block = int(min(max(n / max(elapsed, 1e-9), 1), 1_000_000))
         now = time.perf_counter()

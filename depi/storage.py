@@ -69,6 +69,12 @@ _TRACE_DIMS = {
     "action_model": ("trace",),
     "accept": ("trace", "accept_class"),
     "params": ("trace", "parameter"),
+    "snap_sweep": ("snapshot",),
+    "snap_path": ("snapshot", "time", "component"),
+    "snap_params": ("snapshot", "parameter"),
+    "mom_sweep": ("refresh",),
+    "mom_mean": ("refresh", "time", "component"),
+    "mom_rms": ("refresh", "time", "component"),
 }
 
 

@@ -66,6 +66,28 @@ def test_outputs(test_run):
         assert "sweeps/s" in log and "beta" in log and "A0" in log
 
 
+def test_one_recording_per_chain(test_run):
+    import rerun.chunk as rc
+
+    root, _ = test_run
+    cfg = yaml.safe_load((ROOT / "config/test.yaml").read_text())
+    total = cfg["sampler"]["anneal_sweeps"] + cfg["sampler"]["settle_sweeps"] + cfg["run"]["record_sweeps"]
+    every = cfg["recording"]["path_every"]
+    for chain in range(cfg["run"]["chains"]):
+        path = root / "recordings" / f"chain_{chain:02d}.rrd"
+        subprocess.run([str(Path(sys.executable).with_name("rerun")), "rrd", "verify", str(path)], check=True,
+                       capture_output=True)  # fmt: skip
+        reader = rc.RrdReader(str(path))
+        assert [r.recording_id for r in reader.recordings() if r.kind == "recording"] == [f"test-chain{chain:02d}"]
+        sweeps = []
+        for chunk in reader.stream():
+            if chunk.entity_path == "/paths/x19":
+                sweeps += chunk.to_record_batch().to_pydict()["sweep"]
+        assert sweeps == list(range(every - 1, total, every))  # continuous across the chunks
+    # The jobs' parts are removed once merged.
+    assert not list(root.glob("chains/*/*.rrd"))
+
+
 def test_second_run_does_nothing(test_run):
     root, _ = test_run
     out = snakemake(root.parent.parent, "--cores", "2", "--configfile", str(ROOT / "config/test.yaml"), "-n")

@@ -18,9 +18,12 @@ recorded (moments), every ``thin``-th recorded sweep stored as a sample, every
 ``end_stride``-th its end state x(m) and parameters. All decisions depend on the global
 sweep index only, so splitting a run into calls changes nothing.
 
+Every ``snapshot_stride``-th sweep (0: never) the path and parameters are copied out
+for recordings (viewing how annealing and sampling move the path).
+
 ``acc_window`` counts (accepted, attempted) for observed components, unobserved
 components and parameters since the last trace point; ``cursor`` counts the samples,
-end states and trace points written into the output buffers.
+end states, trace points and snapshots written into the output buffers.
 """
 
 import numpy as np
@@ -81,6 +84,7 @@ def run_sweeps(
     samples_path, samples_params, sample_sweep,
     end_x, end_params, end_sweep,
     trace_sweep, trace_beta, trace_meas, trace_model, trace_accept, trace_params,
+    snapshot_stride, snap_sweep, snap_path, snap_params,
     acc_window, cursor,
 ):  # fmt: skip
     m1, D = path.shape
@@ -196,3 +200,12 @@ def run_sweeps(
                 acc_window[2 * c + 1] = 0
             trace_params[i, :] = params
             cursor[2] = i + 1
+
+        if snapshot_stride > 0 and (s + 1) % snapshot_stride == 0:
+            i = cursor[3]
+            if i >= snap_sweep.shape[0]:
+                raise ValueError("run_sweeps: snapshot buffer too small")
+            snap_sweep[i] = s
+            snap_path[i, :, :] = path
+            snap_params[i, :] = params
+            cursor[3] = i + 1

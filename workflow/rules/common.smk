@@ -46,9 +46,17 @@ def chain_ids():
     return [f"{c:02d}" for c in CHAINS]
 
 
+def recording_output(name):
+    """The rerun recording a sampling job writes, when recordings are on; removed once
+    merged into the chain's recording (recordings/chain_CC.rrd)."""
+    return {"recording": temp(f"{RESULTS}/{name}")} if CFG.recording.enabled else {}
+
+
 def final_outputs():
     out = [store("moments.zarr"), f"{RESULTS}/summary.json"]
     out += [f"{RESULTS}/figures/x{a:02d}.png" for a in COMPONENTS]
+    if CFG.recording.enabled:
+        out += [f"{RESULTS}/recordings/chain_{c}.rrd" for c in chain_ids()]
     return out
 
 

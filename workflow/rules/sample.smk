@@ -4,6 +4,7 @@ rule anneal:
         twin=store("twin.zarr"),
     output:
         state=store("chains/chain_{chain}/anneal.zarr"),
+        **recording_output("chains/chain_{chain}/anneal.rrd"),
     log:
         f"{RESULTS}/logs/chain_{{chain}}/anneal.log",
     threads: 1
@@ -23,6 +24,7 @@ rule chunk:
         previous=previous_store,
     output:
         state=store("chains/chain_{chain}/chunk_{k}.zarr"),
+        **recording_output("chains/chain_{chain}/chunk_{k}.rrd"),
     log:
         f"{RESULTS}/logs/chain_{{chain}}/chunk_{{k}}.log",
     threads: 1
@@ -48,6 +50,25 @@ rule chain_summary:
     resources:
         mem_mb=2000,
         runtime=5,
+    conda:
+        "../envs/depi.yaml"
+    script:
+        "../scripts/step.py"
+
+
+rule chain_recording:
+    """One rerun recording per chain, merged from its jobs' recordings."""
+    input:
+        parts=lambda w: [f"{RESULTS}/chains/chain_{w.chain}/anneal.rrd"]
+        + [f"{RESULTS}/chains/chain_{w.chain}/chunk_{k:04d}.rrd" for k in CHUNKS],
+    output:
+        recording=f"{RESULTS}/recordings/chain_{{chain}}.rrd",
+    log:
+        f"{RESULTS}/logs/chain_{{chain}}/recording.log",
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
     conda:
         "../envs/depi.yaml"
     script:

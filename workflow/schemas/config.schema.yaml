@@ -91,3 +91,16 @@ properties:
         oneOf:
           - {type: array, items: {type: integer, minimum: 0}}
           - {const: all}
+  recording:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: rerun recordings (.rrd) of the evolving paths, one per chain
+    properties:
+      enabled: {type: boolean, default: true}
+      path_every: {type: integer, minimum: 1, default: 1000, description: sweeps between path snapshots}
+      moments_every:
+        type: integer
+        minimum: 1
+        default: 50000
+        description: recorded sweeps between refreshes of the running mean and RMS
