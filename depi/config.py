@@ -32,6 +32,7 @@ class TwinConfig:
     sigma: float = 0.353
     observed: tuple[int, ...] = (0, 3, 5, 8, 10, 13, 15, 18)
     obs_stride: int = 2
+    obs_until: int | None = None  # last n with observations (default: m)
     seed: int = 2026
 
 
@@ -73,8 +74,32 @@ class RecordingConfig:
 
 
 @dataclass(frozen=True)
+class LandscapeConfig:
+    """The action landscape (the paper's Figure 1): relaxations from random starts."""
+
+    observed_sets: dict[str, tuple[int, ...]] = field(default_factory=lambda: {
+        "6": (0, 3, 7, 10, 13, 17), "8": (0, 3, 5, 8, 10, 13, 15, 18), "10": (0, 2, 4, 6, 8, 10, 12, 14, 16, 18)})
+    Rm: float = 50.0
+    Rf: tuple[float, ...] = (100.0, 500.0)
+    starts: int = 100
+    batches: int = 10
+    method: str = "flow"
+    gtol: float = 1e-3
+    seed: int = 7
+    action_atol: float = 0.01  # final actions closer than this are one minimum
+
+    def __post_init__(self):
+        if self.method not in ("flow", "lbfgs"):
+            raise ValueError(f"method: must be 'flow' or 'lbfgs', got {self.method!r}")
+        if not (isinstance(self.starts, int) and isinstance(self.batches, int) and 1 <= self.batches <= self.starts):
+            raise ValueError(f"batches: need 1 <= batches <= starts, got {self.batches} and {self.starts}")
+
+
+@dataclass(frozen=True)
 class ExperimentConfig:
     experiment: str = "paper"
+    mode: str = "sampling"  # or "landscape"
+    compare_with: str | None = None  # an experiment whose RK4 forecast to compare with
     model: ModelConfig = field(default_factory=ModelConfig)
     twin: TwinConfig = field(default_factory=TwinConfig)
     action: ActionConfig = field(default_factory=ActionConfig)
@@ -82,8 +107,11 @@ class ExperimentConfig:
     run: RunConfig = field(default_factory=RunConfig)
     figures: FiguresConfig = field(default_factory=FiguresConfig)
     recording: RecordingConfig = field(default_factory=RecordingConfig)
+    landscape: LandscapeConfig = field(default_factory=LandscapeConfig)
 
     def __post_init__(self):
+        if self.mode not in ("sampling", "landscape"):
+            raise ValueError(f"mode: must be 'sampling' or 'landscape', got {self.mode!r}")
         if self.run.chunks < 1 or self.run.chains < 1 or self.run.record_sweeps < 1:
             raise ValueError(f"run: chunks, chains and record_sweeps must be >= 1, got {self.run}")
 
@@ -103,6 +131,7 @@ _SECTIONS = {
     "run": RunConfig,
     "figures": FiguresConfig,
     "recording": RecordingConfig,
+    "landscape": LandscapeConfig,
 }
 
 
@@ -136,14 +165,16 @@ def from_dict(data: dict) -> ExperimentConfig:
     """Build a config; missing keys take the paper's defaults, unknown keys are errors."""
     if not isinstance(data, dict):
         raise ValueError(f"config: must be a mapping, got {type(data).__name__}")
-    unknown = sorted(set(data) - {"experiment", *_SECTIONS})
+    unknown = sorted(set(data) - {"experiment", "mode", "compare_with", *_SECTIONS})
     if unknown:
-        raise ValueError(f"{unknown[0]}: unknown top-level key (known: experiment, {', '.join(_SECTIONS)})")
+        raise ValueError(f"{unknown[0]}: unknown top-level key (known: experiment, mode, compare_with, "
+                         f"{', '.join(_SECTIONS)})")  # fmt: skip
     sections = {name: _build(cls, data.get(name, {}) or {}, name) for name, cls in _SECTIONS.items()}
     experiment = data.get("experiment", "paper")
     if not isinstance(experiment, str) or not experiment or "/" in experiment:
         raise ValueError(f"experiment: must be a non-empty name without '/', got {experiment!r}")
-    return ExperimentConfig(experiment=experiment, **sections)
+    return ExperimentConfig(experiment=experiment, mode=data.get("mode", "sampling"),
+                            compare_with=data.get("compare_with"), **sections)  # fmt: skip
 
 
 def load(path: str | Path) -> ExperimentConfig:

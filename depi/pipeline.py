@@ -24,9 +24,10 @@ import numpy as np
 from depi import recording, storage
 from depi.config import ExperimentConfig, from_dict
 from depi.forecast import forecast as run_forecast
+from depi.landscape import distinct_minima, fraction_at_lowest, random_start, relax
 from depi.models import get_model
 from depi.moments import Moments, merge_all
-from depi.problem import Problem
+from depi.problem import Observations, Problem
 from depi.sampler import Progress, init_state, sample
 from depi.twin import TwinData, make_twin
 
@@ -90,7 +91,8 @@ def twin(cfg: ExperimentConfig, out: Path) -> None:
         raise ValueError(f"twin.params.{missing[0]}: missing true value")
     params = [float(t.params[n]) for n in model.param_names]
     data = make_twin(model, cfg.model.D, params, dt=t.dt, m=t.m, m_pred=t.m_pred, spinup_steps=t.spinup_steps,
-                     sigma=t.sigma, observed=t.observed, obs_stride=t.obs_stride, seed=t.seed)  # fmt: skip
+                     sigma=t.sigma, observed=t.observed, obs_stride=t.obs_stride, seed=t.seed,
+                     obs_until=t.obs_until)  # fmt: skip
     storage.save_twin(out, data, model.name, model.param_names, started=time.time())
     log.info("twin: D=%d m=%d (+%d predicted), %d observations -> %s", cfg.model.D, t.m, t.m_pred,
              int(data.obs.mask.sum()), out)  # fmt: skip
@@ -276,6 +278,81 @@ def figure(cfg: ExperimentConfig, twin_path: Path, moments: Path, component: int
     plt.close(fig)
 
 
+# The action landscape (Figure 1) --------------------------------------------------------------
+def landscape_problem(cfg: ExperimentConfig, data: TwinData, L: int, Rf: float) -> Problem:
+    """The twin's data restricted to the observed set of size L, at the landscape's Rm, Rf."""
+    sets = cfg.landscape.observed_sets
+    if str(L) not in sets:
+        raise ValueError(f"landscape.observed_sets: no set for L = {L} (have {sorted(sets, key=int)})")
+    comps = np.asarray(sets[str(L)], dtype=int)
+    if comps.size != L:
+        raise ValueError(f"landscape.observed_sets.{L}: has {comps.size} components, not {L}")
+    missing = [int(c) for c in comps if not data.obs.mask[:, c].any()]
+    if missing:
+        raise ValueError(f"landscape.observed_sets.{L}: components {missing} are not in twin.observed")
+    mask = np.zeros_like(data.obs.mask)
+    mask[:, comps] = data.obs.mask[:, comps]
+    obs = Observations(y=np.where(mask, data.obs.y, np.nan), mask=mask, dt=data.obs.dt, t0=data.obs.t0)
+    model = get_model(cfg.model.name)
+    return Problem(model, obs, Rm=cfg.landscape.Rm, Rf=float(Rf), bounds=make_problem(cfg, data).bounds)
+
+
+def batch_starts(cfg: ExperimentConfig, batch: int) -> range:
+    edges = np.linspace(0, cfg.landscape.starts, cfg.landscape.batches + 1).round().astype(int)
+    return range(int(edges[batch]), int(edges[batch + 1]))
+
+
+def relax_batch(cfg: ExperimentConfig, twin_path: Path, L: int, Rf: float, batch: int, out: Path) -> None:
+    """Relax A0 from the random starts of one batch; start i is drawn from seed
+    (landscape.seed, i), the same for every L and Rf."""
+    problem = landscape_problem(cfg, storage.load_twin(twin_path), L, Rf)
+    records = []
+    for i in batch_starts(cfg, batch):
+        path, params = random_start(problem, np.random.default_rng([cfg.landscape.seed, i]))
+        r = relax(problem, path, params, method=cfg.landscape.method, gtol=cfg.landscape.gtol)
+        records.append({"start": i, "action": r.action, "gradient_norm": r.gradient_norm,
+                        "evaluations": r.evaluations, "seconds": r.seconds,
+                        "params": r.params.tolist()})  # fmt: skip
+        log.info("L=%d Rf=%g start %d: A0 = %.3f (|grad| %.2g, %d evaluations, %.2f s)", L, Rf, i, r.action,
+                 r.gradient_norm, r.evaluations, r.seconds)  # fmt: skip
+    out.write_text(json.dumps(records, indent=1) + "\n")
+
+
+def landscape_summary(cfg: ExperimentConfig, batches: dict, out: Path, figure_out: Path) -> None:
+    """``landscape.json``: per (L, Rf) the final actions, distinct minima and the fraction
+    of starts at the lowest; and the figure (one panel per Rf)."""
+    tol = cfg.landscape.action_atol
+    records = []
+    for (L, Rf), paths in sorted(batches.items()):
+        runs = sorted((r for p in paths for r in json.loads(Path(p).read_text())), key=lambda r: r["start"])
+        actions = [r["action"] for r in runs]
+        records.append({
+            "L": L, "Rf": Rf, "Rm": cfg.landscape.Rm, "final_actions": actions,
+            "distinct_minima": distinct_minima(actions, atol=tol),
+            "fraction_at_lowest": fraction_at_lowest(actions, atol=tol),
+            "lowest_action": min(actions),
+            "seconds_per_relaxation": float(np.mean([r["seconds"] for r in runs])),
+            "method": cfg.landscape.method,
+        })  # fmt: skip
+        log.info("L=%d Rf=%g: %d distinct minima, %.0f%% of starts at the lowest (%.2f)", L, Rf,
+                 records[-1]["distinct_minima"], 100 * records[-1]["fraction_at_lowest"], min(actions))  # fmt: skip
+    out.write_text(json.dumps(records, indent=1) + "\n")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from depi.plots import plot_landscape
+
+    rfs = sorted({r["Rf"] for r in records})
+    fig, axes = plt.subplots(1, len(rfs), figsize=(5.5 * len(rfs), 4), constrained_layout=True, squeeze=False)
+    for ax, Rf in zip(axes[0], rfs):
+        plot_landscape(ax, [r for r in records if r["Rf"] == Rf], f"Rm = {cfg.landscape.Rm:g}, Rf = {Rf:g}")
+    figure_out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(figure_out, dpi=110)
+    plt.close(fig)
+
+
 # The Snakemake entry point ---------------------------------------------------------------------
 def _optional(files, name: str) -> Path | None:
     return Path(getattr(files, name)) if name in files.keys() else None
@@ -308,6 +385,14 @@ def from_snakemake(smk) -> None:
     elif rule == "summarize":
         fc = st(i.forecast) if "forecast" in i.keys() else None
         summarize(cfg, st(i.twin), st(i.posterior), fc, [Path(p) for p in i.chains], st(o.moments), Path(o.summary))
+    elif rule == "relax_batch":
+        relax_batch(cfg, st(i.twin), int(w.L), float(w.Rf), int(w.b), Path(o.batch))
+    elif rule == "landscape":
+        grouped = {}
+        for p in i.batches:  # .../landscape/L{L}_Rf{Rf}_b{b}.json
+            L, Rf, _ = Path(p).stem.split("_")
+            grouped.setdefault((int(L[1:]), float(Rf[2:])), []).append(p)
+        landscape_summary(cfg, grouped, Path(o.landscape), Path(o.figure))
     elif rule == "figure":
         figure(cfg, st(i.twin), st(i.moments), int(w.component), Path(o.figure))
     else:

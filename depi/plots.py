@@ -47,3 +47,15 @@ def component_figure(moments: dict, twin, a: int):
     observed = "observed" if mask.any() else "unobserved"
     fig.suptitle(f"x_{a} ({observed})")
     return fig
+
+
+def plot_landscape(ax: Axes, records: list[dict], title: str) -> None:
+    """Sorted final actions A0(X_final) of the relaxations, one curve per L."""
+    for r in sorted(records, key=lambda r: r["L"]):
+        a = np.sort(r["final_actions"])
+        ax.semilogy(np.arange(1, a.size + 1), a, "o-", ms=3, lw=1,
+                    label=f"L = {r['L']}: {r['distinct_minima']} minima, {100 * r['fraction_at_lowest']:.0f}% at lowest")
+    ax.set_xlabel("relaxation (sorted by final action)")
+    ax.set_ylabel("A0(X_final)")
+    ax.set_title(title)
+    ax.legend(fontsize="small")

@@ -57,8 +57,14 @@ def make_twin(
     observed: Sequence[int] = (0, 3, 5, 8, 10, 13, 15, 18),
     obs_stride: int = 2,
     seed: int = 0,
+    obs_until: int | None = None,
 ) -> TwinData:
-    """Generate a truth and its noisy observations (defaults: the paper's experiment)."""
+    """Generate a truth and its noisy observations (defaults: the paper's experiment).
+
+    ``obs_until`` (default m): the last n with observations, for sampling a window that
+    extends past the data (the paper's Figure 4). The noise is drawn for every point of
+    the truth, so two twins with one seed and one total length share their data.
+    """
     model.check_D(D)
     params = np.asarray(params, dtype=np.float64).reshape(-1)
     if params.shape != (model.K,):
@@ -81,7 +87,10 @@ def make_twin(
     truth = integrate(model, spun, params, dt, m + m_pred)
     if not np.isfinite(truth).all():
         raise ValueError("params: the model diverged while generating the truth")
+    obs_until = m if obs_until is None else obs_until
+    if int(obs_until) != obs_until or not 0 <= obs_until <= m:
+        raise ValueError(f"obs_until: must be an integer in [0, m = {m}], got {obs_until!r}")
     mask = np.zeros((m + 1, D), dtype=bool)
-    mask[::obs_stride, observed] = True
-    y = truth[: m + 1] + sigma * rng.standard_normal((m + 1, D))
+    mask[: obs_until + 1 : obs_stride, observed] = True
+    y = (truth + sigma * rng.standard_normal(truth.shape))[: m + 1]
     return TwinData(truth=truth, params=params, obs=Observations(y=np.where(mask, y, np.nan), mask=mask, dt=dt))

@@ -18,6 +18,9 @@ wildcard_constraints:
     chain=r"\d{2}",
     k=r"\d{4}",
     component=r"\d{2}",
+    L=r"\d+",
+    Rf=r"[0-9.]+",
+    b=r"\d{3}",
 
 
 def store(name):
@@ -52,7 +55,22 @@ def recording_output(name):
     return {"recording": temp(f"{RESULTS}/{name}")} if CFG.recording.enabled else {}
 
 
+def landscape_batches():
+    land = CFG.landscape
+    return [f"{RESULTS}/landscape/L{L}_Rf{float(Rf):g}_b{b:03d}.json" for L in land.observed_sets
+            for Rf in land.Rf for b in range(land.batches)]  # fmt: skip
+
+
+def relax_minutes(seconds_per_relaxation=2.0, safety=5.0):
+    """About 1-2 s per relaxation at D = 20, m = 80 (benchmarks/bench_relax.py), scaled."""
+    land = CFG.landscape
+    per_batch = land.starts / land.batches * seconds_per_relaxation * (CFG.twin.m + 1) * CFG.model.D / 1620
+    return max(5, int(safety * per_batch / 60) + 5)
+
+
 def final_outputs():
+    if CFG.mode == "landscape":
+        return [f"{RESULTS}/landscape.json", f"{RESULTS}/figures/landscape.png"]
     out = [store("moments.zarr"), f"{RESULTS}/summary.json"]
     out += [f"{RESULTS}/figures/x{a:02d}.png" for a in COMPONENTS]
     if CFG.recording.enabled:

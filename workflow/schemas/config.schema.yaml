@@ -10,6 +10,16 @@ properties:
     pattern: "^[A-Za-z0-9_.-]+$"
     description: results go to results/<experiment>/
     default: paper
+  mode:
+    type: string
+    enum: [sampling, landscape]
+    default: sampling
+    description: sample the path integral, or map the action landscape by relaxations (Figure 1)
+  compare_with:
+    type: [string, "null"]
+    description: >
+      an earlier experiment (results/<name>/summary.json) whose RK4 forecast error the
+      summary reports beside this one's (for sampling through the prediction window)
   model:
     type: object
     additionalProperties: false
@@ -47,6 +57,10 @@ properties:
         uniqueItems: true
         default: [0, 3, 5, 8, 10, 13, 15, 18]
       obs_stride: {type: integer, minimum: 1, default: 2, description: observe every obs_stride-th n}
+      obs_until:
+        type: [integer, "null"]
+        minimum: 0
+        description: last n with observations (default m); later times are sampled without data
       seed: {type: integer, minimum: 0, default: 2026}
   action:
     type: object
@@ -104,3 +118,29 @@ properties:
         minimum: 1
         default: 50000
         description: recorded sweeps between refreshes of the running mean and RMS
+  landscape:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: the action landscape (mode landscape), the paper's Figure 1
+    properties:
+      observed_sets:
+        type: object
+        description: observed components for each L (keys are L as strings)
+        additionalProperties:
+          type: array
+          items: {type: integer, minimum: 0}
+          minItems: 1
+          uniqueItems: true
+      Rm: {type: number, exclusiveMinimum: 0, default: 50.0}
+      Rf:
+        type: array
+        items: {type: number, exclusiveMinimum: 0}
+        minItems: 1
+        default: [100.0, 500.0]
+      starts: {type: integer, minimum: 1, default: 100, description: random starts per (L, Rf)}
+      batches: {type: integer, minimum: 1, maximum: 999, default: 10, description: jobs per (L, Rf)}
+      method: {type: string, enum: [flow, lbfgs], default: flow}
+      gtol: {type: number, exclusiveMinimum: 0, default: 0.001, description: stop when the gradient norm is below}
+      seed: {type: integer, minimum: 0, default: 7}
+      action_atol: {type: number, exclusiveMinimum: 0, default: 0.01, description: final actions closer are one minimum}
