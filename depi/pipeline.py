@@ -246,19 +246,36 @@ def summarize(cfg: ExperimentConfig, twin_path: Path, posterior: Path, forecast_
         }
     params = {n: (float(mom.mean[m1 * D + k]), float(mom.rms[m1 * D + k]))
               for k, n in enumerate(problem.model.param_names)}  # fmt: skip
-    storage.save_moments(moments_out, fields, data.t, m1, from_mean, params)
+    # The last time with data: m, unless the sampled window runs past the data (Figure 4).
+    last = int(np.nonzero(problem.obs.mask.any(axis=1))[0].max())
+    storage.save_moments(moments_out, fields, data.t, m1, from_mean, params, observed_until=last)
     chains = [json.loads(Path(p).read_text()) for p in chain_summaries]
+    window = slice(0, last + 1)
     summary = {
         "experiment": cfg.experiment,
         **_param_stats(problem, mom, data),
-        **_errors(fields["mean"][:m1], fields["rms"][:m1], data.truth[:m1], problem.observed),
+        **_errors(fields["mean"][window], fields["rms"][window], data.truth[window], problem.observed),
         **summary_fc,
+    }
+    if last < problem.m:  # sampled beyond the data: the path integral's own prediction
+        err = fields["mean"][last + 1 : m1] - data.truth[last + 1 : m1]
+        summary["prediction_rmse_path_integral"] = float(np.sqrt(np.mean(err**2)))
+        summary["prediction_rms_growth"] = float(fields["rms"][m1 - 1].mean() / fields["rms"][last].mean())
+    if cfg.compare_with:
+        other = Path(summary_out).parents[1] / cfg.compare_with / "summary.json"
+        if other.exists():
+            o = json.loads(other.read_text())
+            summary["compared_with"] = {k: o.get(k) for k in ("experiment", "forecast_rmse_ensemble",
+                                                               "forecast_rmse_from_mean", "f_mean", "f_sd")}  # fmt: skip
+        else:
+            log.warning("compare_with: %s not found; run that experiment first for the comparison", other)
+    summary.update({
         "chains": len(chains),
         "sweeps_recorded": int(mom.count),
         "sampling_seconds": float(sum(c["seconds"] for c in chains)),
         "wall_seconds": float(time.time() - storage.load_twin_attrs(twin_path)["started"]),
         "per_chain": chains,
-    }
+    })  # fmt: skip
     summary_out.write_text(json.dumps(summary, indent=2) + "\n")
     log.info("summary: %s", {k: v for k, v in summary.items() if k != "per_chain"})
 

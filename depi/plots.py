@@ -38,8 +38,7 @@ def component_figure(moments: dict, twin, a: int):
 
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 3.8), constrained_layout=True)
     t = moments["time"]
-    m1 = int(moments["assimilation_steps"])
-    t_end = t[m1 - 1]
+    t_end = t[int(moments.get("observed_until", int(moments["assimilation_steps"]) - 1))]
     mask = twin.obs.mask[:, a]
     plot_estimate(left, t, moments["mean"][:, a], moments["rms"][:, a], twin.truth[: len(t), a],
                   twin.obs.t[mask], twin.obs.y[mask, a], t_end, label=f"x_{a}")  # fmt: skip

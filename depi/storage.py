@@ -258,12 +258,15 @@ def load_forecast(path) -> dict:
 MOMENT_FIELDS = ("mean", "rms", "skewness", "kurtosis")
 
 
-def save_moments(path, fields: dict, t: np.ndarray, m1: int, from_mean: np.ndarray | None, params: dict) -> None:
+def save_moments(path, fields: dict, t: np.ndarray, m1: int, from_mean: np.ndarray | None, params: dict,
+                 observed_until: int | None = None) -> None:  # fmt: skip
     """``moments.zarr``: ``mean``, ``rms``, ``skewness``, ``kurtosis`` of shape (time,
-    component) over the assimilation window (path-integral moments, n < ``m1``) and the
+    component) over the sampled window (path-integral moments, n < ``m1``) and the
     prediction window (RK4 ensemble); ``time``; ``forecast_from_mean (time_pred,
-    component)``; attrs ``assimilation_steps`` (= m + 1) and ``params`` (name -> [mean, sd])."""
-    attrs = {"assimilation_steps": int(m1), "params": {k: [float(a), float(b)] for k, (a, b) in params.items()}}
+    component)``; attrs ``assimilation_steps`` (= m + 1), ``observed_until`` (the last n
+    with data) and ``params`` (name -> [mean, sd])."""
+    attrs = {"assimilation_steps": int(m1), "params": {k: [float(a), float(b)] for k, (a, b) in params.items()},
+             "observed_until": int(m1 - 1 if observed_until is None else observed_until)}  # fmt: skip
     with atomic_group(path, "moments", attrs) as g:
         for name in MOMENT_FIELDS:
             write_array(g, name, fields[name], ("time", "component"))

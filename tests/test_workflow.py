@@ -88,6 +88,42 @@ def test_one_recording_per_chain(test_run):
     assert not list(root.glob("chains/*/*.rrd"))
 
 
+def test_landscape_experiment(tmp_path):
+    snakemake(tmp_path, "--cores", "2", "--configfile", str(ROOT / "config/test-landscape.yaml"))
+    cfg = yaml.safe_load((ROOT / "config/test-landscape.yaml").read_text())["landscape"]
+    records = json.loads((tmp_path / "results/test-landscape/landscape.json").read_text())
+    assert {(r["L"], r["Rf"]) for r in records} == {(int(L), float(Rf)) for L in cfg["observed_sets"]
+                                                     for Rf in cfg["Rf"]}  # fmt: skip
+    for r in records:
+        assert r["Rm"] == cfg["Rm"] and len(r["final_actions"]) == cfg["starts"]
+        assert 1 <= r["distinct_minima"] <= cfg["starts"] and 0 < r["fraction_at_lowest"] <= 1
+        assert r["lowest_action"] == min(r["final_actions"])
+    assert (tmp_path / "results/test-landscape/figures/landscape.png").stat().st_size > 10_000
+    assert len(list(tmp_path.glob("results/test-landscape/landscape/*.json"))) == len(records) * cfg["batches"]
+
+
+def test_prediction_and_lorentzian_experiments(test_run):
+    import xarray as xr
+
+    root, _ = test_run
+    workdir = root.parent.parent
+    for name in ("test-prediction", "test-lorentzian"):
+        snakemake(workdir, "--cores", "2", "--configfile", str(ROOT / f"config/{name}.yaml"))
+        cfg = yaml.safe_load((ROOT / f"config/{name}.yaml").read_text())
+        summary = json.loads((workdir / f"results/{name}/summary.json").read_text())
+        assert summary["sweeps_recorded"] == cfg["run"]["chains"] * cfg["run"]["record_sweeps"]
+        ds = xr.open_zarr(workdir / f"results/{name}/moments.zarr", consolidated=False)
+        assert ds["mean"].shape == (121, 20) and ds["time"].values[-1] == pytest.approx(6.0)
+        assert (workdir / f"results/{name}/figures/x00.png").exists()
+    pred = json.loads((workdir / "results/test-prediction/summary.json").read_text())
+    # Sampled through the prediction window: its own error there, and the RK4 forecast's.
+    assert pred["prediction_rmse_path_integral"] > 0 and pred["prediction_rms_growth"] > 1
+    assert pred["compared_with"]["experiment"] == "test" and pred["compared_with"]["forecast_rmse_ensemble"] > 0
+    assert not (workdir / "results/test-prediction/forecast.zarr").exists()  # no RK4 step in this one
+    lor = zarr.open_group(workdir / "results/test-lorentzian/chains/chain_00/chunk_0000.zarr", mode="r")
+    assert lor.attrs["info"]["fingerprint"]["action"]["measurement"] == "lorentzian"
+
+
 def test_second_run_does_nothing(test_run):
     root, _ = test_run
     out = snakemake(root.parent.parent, "--cores", "2", "--configfile", str(ROOT / "config/test.yaml"), "-n")

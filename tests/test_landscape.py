@@ -1,0 +1,74 @@
+"""Relaxations of the action: the gradient flow and L-BFGS reach the same minima."""
+
+import numpy as np
+import pytest
+
+from depi.landscape import distinct_minima, fraction_at_lowest, hessian_sparsity, random_start, relax
+from depi.models import get_model
+from depi.problem import Problem
+from depi.twin import make_twin
+
+L96 = get_model("lorenz96")
+
+
+def small(D, m, observed, Rf=100.0):
+    twin = make_twin(L96, D, [8.17], m=m, m_pred=0, observed=observed, seed=1)
+    return Problem(L96, twin.obs, Rm=50.0, Rf=Rf)
+
+
+@pytest.mark.parametrize("D, m, observed", [(6, 10, [0, 2, 4]), (8, 16, [0, 2, 3, 5, 6]), (10, 20, [0, 3, 5, 8])])
+def test_flow_and_lbfgs_reach_the_same_minima(D, m, observed):
+    problem = small(D, m, observed)
+    for i in range(5):
+        path, params = random_start(problem, np.random.default_rng([3, i]))
+        start = problem.action(path, params)
+        flow = relax(problem, path, params, "flow", gtol=1e-6)
+        qn = relax(problem, path, params, "lbfgs", gtol=1e-6)
+        # The flow stops where the norm reaches gtol; L-BFGS-B may stop on ftol a little above.
+        assert flow.gradient_norm <= 1.001e-6 and qn.gradient_norm < 1e-4
+        assert flow.action < start  # A0 is a Lyapunov function of the flow
+        assert flow.action == pytest.approx(qn.action, abs=1e-8, rel=1e-10)
+        np.testing.assert_allclose(flow.path, qn.path, atol=1e-5)
+        np.testing.assert_allclose(flow.params, qn.params, atol=1e-5)
+
+
+def test_flow_finds_distinct_minima_where_they_exist():
+    """Few observations and a stiff model term: several minima from random starts, and
+    the flow's stationary points are minima the quasi-Newton method confirms from there."""
+    problem = small(10, 40, [0, 5], Rf=500.0)
+    actions = []
+    for i in range(6):
+        path, params = random_start(problem, np.random.default_rng([5, i]))
+        r = relax(problem, path, params, "flow", gtol=1e-5)
+        again = relax(problem, r.path, r.params, "lbfgs", gtol=1e-6)
+        assert again.action == pytest.approx(r.action, abs=1e-6)
+        actions.append(r.action)
+    assert distinct_minima(actions) >= 2
+
+
+def test_hessian_sparsity_covers_the_hessian():
+    problem = small(6, 5, [0, 3])
+    rng = np.random.default_rng(0)
+    path, params = rng.normal(0, 3, (6, 6)), np.array([8.0])
+    z0 = np.concatenate([path.ravel(), params])
+    h = 1e-5
+    n = path.size
+    H = np.empty((z0.size, z0.size))
+    for j in range(z0.size):
+        up, down = z0.copy(), z0.copy()
+        up[j] += h
+        down[j] -= h
+        gu = np.concatenate([g.ravel() for g in problem.gradient(up[:n].reshape(6, 6), up[n:])[1:]])
+        gd = np.concatenate([g.ravel() for g in problem.gradient(down[:n].reshape(6, 6), down[n:])[1:]])
+        H[:, j] = (gu - gd) / (2 * h)
+    pattern = hessian_sparsity(problem).toarray() > 0
+    assert not np.any((np.abs(H) > 1e-6) & ~pattern)
+    assert pattern.mean() < 0.6  # and it is sparse
+
+
+def test_minima_counting():
+    a = [10.0, 10.004, 25.0, 25.001, 40.0]
+    assert distinct_minima(a, atol=0.01) == 3
+    assert fraction_at_lowest(a, atol=0.01) == pytest.approx(0.4)
+    with pytest.raises(ValueError, match="method"):
+        relax(small(6, 5, [0]), np.zeros((6, 6)), [8.0], method="newton")
