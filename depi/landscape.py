@@ -22,6 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from depi.problem import Problem
+from depi.sampler import random_start
+
+__all__ = ["Relaxation", "distinct_minima", "fraction_at_lowest", "hessian_sparsity", "random_start", "relax"]
 
 
 @dataclass(frozen=True)
@@ -32,15 +35,6 @@ class Relaxation:
     gradient_norm: float
     evaluations: int  # gradient evaluations
     seconds: float
-
-
-def random_start(problem: Problem, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """A random path (values drawn from the observations' mean and spread) and
-    parameters uniform within their bounds: the same law as a chain's start."""
-    y = problem.obs.y[problem.obs.mask]
-    spread = y.std() if y.size > 1 and y.std() > 0 else 1.0
-    path = rng.normal(y.mean(), spread, size=(problem.m + 1, problem.D))
-    return path, rng.uniform(problem.lo, problem.hi)
 
 
 def hessian_sparsity(problem: Problem):

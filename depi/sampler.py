@@ -180,18 +180,21 @@ def _multiples(start: int, stop: int, stride: int) -> int:
     return stop // stride - start // stride if stride > 0 else 0
 
 
-def init_state(problem: Problem, settings: SamplerSettings, seed) -> ChainState:
-    """A chain's starting state from ``seed`` (int or ``numpy.random.SeedSequence``).
-
-    The initial path is drawn independently for each value from a normal distribution
-    with the mean and standard deviation of all observations (the paper starts from "an
-    arbitrary initial path"); each parameter uniformly within its bounds.
-    """
-    rng = np.random.Generator(np.random.PCG64(seed))
+def random_start(problem: Problem, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A random path and parameters: each path value drawn independently from a normal
+    distribution with the mean and standard deviation of all observations (the paper
+    starts from "an arbitrary initial path"), each parameter uniformly within its bounds."""
     y = problem.obs.y[problem.obs.mask]
     spread = y.std() if y.size > 1 and y.std() > 0 else 1.0
     path = rng.normal(y.mean(), spread, size=(problem.m + 1, problem.D))
-    params = rng.uniform(problem.lo, problem.hi)
+    return path, rng.uniform(problem.lo, problem.hi)
+
+
+def init_state(problem: Problem, settings: SamplerSettings, seed) -> ChainState:
+    """A chain's starting state from ``seed`` (int or ``numpy.random.SeedSequence``):
+    :func:`random_start` drawn from the chain's own generator."""
+    rng = np.random.Generator(np.random.PCG64(seed))
+    path, params = random_start(problem, rng)
     s = float(settings.initial_step)
     return ChainState(
         path=path,
