@@ -83,6 +83,7 @@ def test_cancelled_chunk_is_retried_and_chains_fan_out(cluster, tmp_path):
     cfg = yaml.safe_load((ROOT / "config/test.yaml").read_text())
     cfg["run"].update({"chains": 8, "record_sweeps": 40_000, "chunks": 2})
     cfg["experiment"] = "fanout"
+    cfg["recording"]["enabled"] = False  # fewer jobs: this test is about scheduling
     config = tmp_path / "fanout.yaml"
     config.write_text(yaml.safe_dump(cfg))
     _, t_local = run(tmp_path / "local", config, "--cores", "2")
