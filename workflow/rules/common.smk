@@ -83,6 +83,16 @@ def final_outputs():
 SECONDS_PER_SITE_SWEEP = 55e-9
 
 
+def sampling_mem_mb(sweeps, safety=3.0):
+    """Python, Numba and zarr (about 500 MB) plus what the job holds: the thinned
+    samples, end states and path snapshots of its sweeps, at 8 bytes a value."""
+    sites = (CFG.twin.m + 1) * CFG.model.D + 1
+    values = sweeps / CFG.sampler.thin * sites + sweeps / CFG.sampler.end_stride * (CFG.model.D + 1)
+    if CFG.recording.enabled:
+        values += sweeps / CFG.recording.path_every * sites
+    return int(500 + safety * 8 * values / 1e6)
+
+
 def sampling_minutes(sweeps, safety=3.0):
     sites = (CFG.twin.m + 1) * CFG.model.D
     return max(5, int(safety * sweeps * sites * SECONDS_PER_SITE_SWEEP / 60) + 5)

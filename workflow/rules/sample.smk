@@ -9,7 +9,7 @@ rule anneal:
         f"{RESULTS}/logs/chain_{{chain}}/anneal.log",
     threads: 1
     resources:
-        mem_mb=1000,
+        mem_mb=sampling_mem_mb(CFG.sampler.burnin_sweeps),
         runtime=sampling_minutes(CFG.sampler.burnin_sweeps),
     conda:
         "../envs/depi.yaml"
@@ -29,7 +29,7 @@ rule chunk:
         f"{RESULTS}/logs/chain_{{chain}}/chunk_{{k}}.log",
     threads: 1
     resources:
-        mem_mb=2000,
+        mem_mb=sampling_mem_mb(CFG.run.record_sweeps / CFG.run.chunks),
         runtime=sampling_minutes(CFG.run.record_sweeps / CFG.run.chunks),
     conda:
         "../envs/depi.yaml"
