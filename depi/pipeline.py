@@ -23,6 +23,7 @@ import numpy as np
 
 from depi import recording, storage
 from depi.config import ExperimentConfig, from_dict
+from depi.diagnostics import convergence, different_basins
 from depi.forecast import forecast as run_forecast
 from depi.landscape import distinct_minima, fraction_at_lowest, random_start, relax
 from depi.models import get_model
@@ -224,9 +225,55 @@ def forecast(cfg: ExperimentConfig, twin_path: Path, posterior: Path, checkpoint
     log.info("forecast: %d members x %d steps -> %s", end_x.shape[0], steps, out)
 
 
+def chain_diagnostics(cfg: ExperimentConfig, problem: Problem, chains: list[list[Path]]) -> dict:
+    """ESS, R-hat (arviz, on the thinned samples of every chain) and the chains' action
+    levels during recording; warnings when R-hat > 1.01 or chains sit in different basins."""
+    draws, action_means, action_sds, seconds = [], [], [], 0.0
+    for paths in chains:
+        traces = []
+        for p in paths:
+            _, trace, attrs = storage.load_checkpoint(p)
+            traces.append(trace)
+            seconds += attrs["info"]["seconds"]
+        samples = [np.concatenate([t.samples_path.reshape(t.sample_sweep.size, -1), t.samples_params], axis=1)
+                   for t in traces]  # fmt: skip
+        draws.append(np.concatenate(samples))
+        recorded = np.concatenate([t.action[t.trace_sweep >= cfg.sampler.burnin_sweeps] for t in traces])
+        action_means.append(float(recorded.mean()) if recorded.size else np.nan)
+        action_sds.append(float(recorded.std()) if recorded.size else np.nan)
+    names = [f"x{a:02d}(n={n})" for n in range(problem.m + 1) for a in range(problem.D)]
+    names += list(problem.model.param_names)
+    out = {"action_level_per_chain": action_means, "action_sd_per_chain": action_sds, "warnings": []}
+    if len(draws) < 2 or min(d.shape[0] for d in draws) < 4:
+        out["warnings"].append("fewer than 2 chains or 4 thinned samples per chain: no R-hat")
+        return out
+    n = min(d.shape[0] for d in draws)
+    diag = convergence(np.stack([d[:n] for d in draws]), names)
+    K = problem.K
+    out.update({k: v for k, v in diag.items() if not isinstance(v, np.ndarray)})
+    out["draws_per_chain"] = int(n)
+    for k, name in enumerate(problem.model.param_names):
+        i = len(names) - K + k
+        out[f"ess_{name}"] = float(diag["ess_bulk"][i])
+        out[f"rhat_{name}"] = float(diag["rhat"][i])
+        out[f"ess_per_s_{name}"] = float(diag["ess_bulk"][i] / seconds) if seconds > 0 else None
+    out["ess_per_s_worst"] = float(diag["ess_min"] / seconds) if seconds > 0 else None
+    if diag["rhat_max"] > 1.01:
+        out["warnings"].append(f"R-hat {diag['rhat_max']:.3f} > 1.01 at {diag['rhat_max_where']}: "
+                               "the chains disagree; do not trust these moments")  # fmt: skip
+    if different_basins(np.array(action_means), np.array(action_sds)):
+        out["warnings"].append(f"chains sit at different action levels {np.round(action_means, 1).tolist()}: "
+                               "they sample different basins")  # fmt: skip
+    for w in out["warnings"]:
+        log.warning("WARNING: %s", w)
+    return out
+
+
 def summarize(cfg: ExperimentConfig, twin_path: Path, posterior: Path, forecast_path: Path | None,
-              chain_summaries: list[Path], moments_out: Path, summary_out: Path) -> None:  # fmt: skip
-    """``moments.zarr`` over both windows and ``summary.json``."""
+              chain_summaries: list[Path], moments_out: Path, summary_out: Path,
+              checkpoints: list[list[Path]] | None = None) -> None:  # fmt: skip
+    """``moments.zarr`` over both windows and ``summary.json`` (with convergence
+    diagnostics when the chains' checkpoints are given)."""
     data = storage.load_twin(twin_path)
     problem = make_problem(cfg, data)
     m1, D = problem.m + 1, problem.D
@@ -269,6 +316,8 @@ def summarize(cfg: ExperimentConfig, twin_path: Path, posterior: Path, forecast_
                                                                "forecast_rmse_from_mean", "f_mean", "f_sd")}  # fmt: skip
         else:
             log.warning("compare_with: %s not found; run that experiment first for the comparison", other)
+    if checkpoints:
+        summary.update(chain_diagnostics(cfg, problem, checkpoints))
     summary.update({
         "chains": len(chains),
         "sweeps_recorded": int(mom.count),
@@ -401,7 +450,11 @@ def from_snakemake(smk) -> None:
         forecast(cfg, st(i.twin), st(i.posterior), [st(p) for p in i.checkpoints], st(o.forecast))
     elif rule == "summarize":
         fc = st(i.forecast) if "forecast" in i.keys() else None
-        summarize(cfg, st(i.twin), st(i.posterior), fc, [Path(p) for p in i.chains], st(o.moments), Path(o.summary))
+        by_chain = {}
+        for p in i.checkpoints:  # .../chains/chain_CC/chunk_KKKK.zarr/zarr.json, in order
+            by_chain.setdefault(st(p).parent.name, []).append(st(p))
+        summarize(cfg, st(i.twin), st(i.posterior), fc, [Path(p) for p in i.chains], st(o.moments), Path(o.summary),
+                  [by_chain[c] for c in sorted(by_chain)])  # fmt: skip
     elif rule == "relax_batch":
         relax_batch(cfg, st(i.twin), int(w.L), float(w.Rf), int(w.b), Path(o.batch))
     elif rule == "landscape":

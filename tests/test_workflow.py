@@ -51,6 +51,13 @@ def test_outputs(test_run):
     assert summary["sweeps_recorded"] == cfg["run"]["chains"] * cfg["run"]["record_sweeps"]
     assert summary["rmse_observed"] < cfg["twin"]["sigma"]  # better than the raw observations
     assert 0 < summary["wall_seconds"] < seconds + 1
+    # Convergence diagnostics over the chains' thinned samples.
+    n_draws = cfg["run"]["record_sweeps"] // cfg["sampler"]["thin"]
+    assert summary["draws_per_chain"] == n_draws
+    assert 0 < summary["ess_min"] <= summary["ess_f"] * 10 and summary["rhat_max"] >= summary["rhat_f"] > 0.9
+    assert summary["ess_per_s_f"] > 0 and summary["rhat_max_where"]
+    assert len(summary["action_level_per_chain"]) == cfg["run"]["chains"]
+    assert isinstance(summary["warnings"], list)
     ds = xr.open_zarr(root / "moments.zarr", consolidated=False)
     T = cfg["twin"]["m"] + cfg["twin"]["m_pred"] + 1
     for name in ("mean", "rms", "skewness", "kurtosis"):

@@ -45,6 +45,7 @@ rule summarize:
                 "twin": store("twin.zarr"),
                 "posterior": store("posterior.zarr"),
                 "chains": [f"{RESULTS}/chains/chain_{c}/summary.json" for c in chain_ids()],
+                "checkpoints": [chunk_store(c, k) for c in chain_ids() for k in CHUNKS],
                 **({"forecast": store("forecast.zarr")} if HAS_PREDICTION else {}),
             }
         ),

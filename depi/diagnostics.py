@@ -1,0 +1,47 @@
+"""Multi-chain convergence diagnostics on the thinned samples, computed with arviz.
+
+Bulk and tail effective sample sizes and rank-normalised split R-hat (Vehtari et al.
+2021) for every path value x_a(n) and every parameter; the summary reports the worst
+of each and where it is. Chains sitting at clearly different action levels have found
+different basins: their samples do not describe one posterior.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def convergence(draws: np.ndarray, names: list[str]) -> dict:
+    """Diagnostics of ``draws : (chain, draw, S)``, one name per column.
+
+    Returns the worst bulk and tail ESS and R-hat with the name where each occurs, and
+    the per-name arrays under ``ess_bulk``, ``ess_tail``, ``rhat``.
+    """
+    import arviz as az
+
+    draws = np.asarray(draws, dtype=float)
+    if draws.ndim != 3 or draws.shape[2] != len(names):
+        raise ValueError(f"draws: need shape (chain, draw, {len(names)}), got {draws.shape}")
+    if draws.shape[0] < 2 or draws.shape[1] < 4:
+        raise ValueError(f"draws: need at least 2 chains of 4 draws for R-hat, got {draws.shape[:2]}")
+    ds = az.convert_to_dataset(draws)
+    bulk = az.ess(ds, method="bulk")["x"].values
+    tail = az.ess(ds, method="tail")["x"].values
+    rhat = az.rhat(ds)["x"].values
+    return {
+        "ess_min": float(np.nanmin(bulk)), "ess_min_where": names[int(np.nanargmin(bulk))],
+        "ess_tail_min": float(np.nanmin(tail)), "ess_tail_min_where": names[int(np.nanargmin(tail))],
+        "rhat_max": float(np.nanmax(rhat)), "rhat_max_where": names[int(np.nanargmax(rhat))],
+        "ess_bulk": bulk, "ess_tail": tail, "rhat": rhat,
+    }  # fmt: skip
+
+
+def different_basins(action_means: np.ndarray, action_sds: np.ndarray, z: float = 5.0) -> bool:
+    """True when some two chains' mean actions differ by more than ``z`` times their
+    within-chain spread: they sample different basins."""
+    m = np.asarray(action_means, dtype=float)
+    s = np.asarray(action_sds, dtype=float)
+    if m.size < 2:
+        return False
+    spread = np.sqrt(np.mean(s**2))
+    return bool(m.max() - m.min() > z * max(spread, 1e-12))
