@@ -60,31 +60,35 @@ def hessian_sparsity(problem: Problem):
     return pattern
 
 
-def _projected_gradient(problem: Problem, z: np.ndarray) -> tuple[float, np.ndarray]:
+def _projected_gradient(problem: Problem, z: np.ndarray, beta: float = 1.0) -> tuple[float, np.ndarray]:
     n = (problem.m + 1) * problem.D
     params = np.clip(z[n:], problem.lo, problem.hi)
-    a0, gp, gk = problem.gradient(z[:n].reshape(problem.m + 1, problem.D), params)
+    a0, gp, gk = problem.gradient(z[:n].reshape(problem.m + 1, problem.D), params, beta)
     held = ((params <= problem.lo) & (gk > 0)) | ((params >= problem.hi) & (gk < 0))
     gk[held] = 0.0
     return a0, np.concatenate([gp.ravel(), gk])
 
 
 def relax(problem: Problem, path, params, method: str = "flow", gtol: float = 1e-3, rtol: float = 1e-5,
-          max_evals: int = 200_000) -> Relaxation:  # fmt: skip
-    """Relax A0 from (path, params) until the gradient's 2-norm is below ``gtol``.
+          max_evals: int = 200_000, beta: float = 1.0) -> Relaxation:  # fmt: skip
+    """Relax A0 (with Rf -> beta Rf) from (path, params) until the gradient's 2-norm
+    is below ``gtol``.
 
     ``flow``: the gradient flow by BDF with relative tolerance ``rtol``; ``lbfgs``:
-    L-BFGS-B. Raises if ``max_evals`` gradient evaluations do not get there.
+    L-BFGS-B (``beta`` is for it only). Raises if ``max_evals`` gradient evaluations
+    do not get there.
     """
     path = problem.check_path(path).copy()
     params = problem.check_params(params).copy()
     if not (gtol > 0 and rtol > 0 and max_evals >= 1):
         raise ValueError(f"gtol, rtol, max_evals: must be positive, got {gtol}, {rtol}, {max_evals}")
     t0 = time.perf_counter()
+    if method == "flow" and beta != 1.0:
+        raise ValueError(f"beta: the flow relaxes A0 at beta = 1 only, got {beta}")
     if method == "flow":
         action, gnorm, evals = _flow(problem, path, params, gtol, rtol, max_evals)
     elif method == "lbfgs":
-        action, gnorm, evals = _lbfgs(problem, path, params, gtol, max_evals)
+        action, gnorm, evals = _lbfgs(problem, path, params, gtol, max_evals, beta)
     else:
         raise ValueError(f"method: must be 'flow' or 'lbfgs', got {method!r}")
     return Relaxation(path, params, action, gnorm, evals, time.perf_counter() - t0)
@@ -119,13 +123,13 @@ def _flow(problem: Problem, path, params, gtol, rtol, max_evals):
     return float(a0), float(np.linalg.norm(g)), evals
 
 
-def _lbfgs(problem: Problem, path, params, gtol, max_evals):
+def _lbfgs(problem: Problem, path, params, gtol, max_evals, beta=1.0):
     from scipy.optimize import minimize
 
     shape, n = path.shape, path.size
 
     def fun(z):
-        return _projected_gradient(problem, z)
+        return _projected_gradient(problem, z, beta)
 
     bounds = [(None, None)] * n + list(zip(problem.lo, problem.hi))
     res = minimize(fun, np.concatenate([path.ravel(), params]), jac=True, method="L-BFGS-B", bounds=bounds,
@@ -133,7 +137,7 @@ def _lbfgs(problem: Problem, path, params, gtol, max_evals):
                             "ftol": 1e-15, "maxcor": 20})  # fmt: skip
     path[...] = res.x[:n].reshape(shape)
     params[...] = np.clip(res.x[n:], problem.lo, problem.hi)
-    a0, g = _projected_gradient(problem, np.concatenate([path.ravel(), params]))
+    a0, g = _projected_gradient(problem, np.concatenate([path.ravel(), params]), beta)
     return float(a0), float(np.linalg.norm(g)), int(res.nfev)
 
 

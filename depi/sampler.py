@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -43,6 +43,21 @@ class SamplerSettings:
         ``target_accept`` with log-step gain ``adapt_gain``. Frozen afterwards.
     initial_step : float
         Initial proposal standard deviation of every path value and parameter.
+    kernel : {"metropolis", "hmc"}
+        The transition kernel after burn-in: the paper's single-site Metropolis sweeps,
+        or Gauss-Newton-preconditioned HMC (:mod:`depi.kernels.hmc`); one HMC transition
+        counts as one "sweep" in all counters.
+    burnin : {"paper", "relax"}
+        ``paper``: Metropolis annealing (``anneal_sweeps``) then ``settle_sweeps``.
+        ``relax``: start from the lowest of ``relax_starts`` relaxations of A0 from
+        random paths, each annealed in Rf over ``relax_ladder`` steps from beta0 to 1
+        (L-BFGS-B to |grad| < ``relax_gtol`` at each), then ``settle_sweeps`` Metropolis
+        sweeps at beta = 1 (kernel metropolis) or nothing (kernel hmc).
+    hmc_warmup : int
+        HMC transitions at the end of burn-in, adapting the leapfrog step every
+        ``hmc_adapt_every`` towards acceptance ``hmc_target_accept``.
+    hmc_leapfrog, hmc_step, hmc_jitter : int, float, float
+        Leapfrog steps per transition, initial step, relative jitter of the step.
     """
 
     beta0: float = 0.01
@@ -55,8 +70,30 @@ class SamplerSettings:
     adapt_gain: float = 1.0
     target_accept: float = 0.4
     initial_step: float = 0.5
+    kernel: str = "metropolis"
+    burnin: str = "paper"
+    relax_starts: int = 8
+    relax_ladder: int = 6
+    relax_gtol: float = 0.1
+    hmc_warmup: int = 1000
+    hmc_leapfrog: int = 8
+    hmc_step: float = 0.2
+    hmc_jitter: float = 0.2
+    hmc_adapt_every: int = 20
+    hmc_target_accept: float = 0.8
 
     def __post_init__(self):
+        if self.kernel not in KERNELS:
+            raise ValueError(f"kernel: must be one of {list(KERNELS)}, got {self.kernel!r}")
+        if self.burnin not in BURNINS:
+            raise ValueError(f"burnin: must be one of {list(BURNINS)}, got {self.burnin!r}")
+        for name in ("relax_starts", "relax_ladder", "hmc_leapfrog", "hmc_adapt_every"):
+            _check_int(name, getattr(self, name), 1)
+        _check_int("hmc_warmup", self.hmc_warmup, 0)
+        if not 0.0 < self.hmc_target_accept < 1.0:
+            raise ValueError(f"hmc_target_accept: must be in (0, 1), got {self.hmc_target_accept!r}")
+        if not 0.0 <= self.hmc_jitter < 1.0:
+            raise ValueError(f"hmc_jitter: must be in [0, 1), got {self.hmc_jitter!r}")
         if not (isinstance(self.beta0, (int, float)) and 0.0 < self.beta0 <= 1.0):
             raise ValueError(f"beta0: must be in (0, 1], got {self.beta0!r}")
         for name in ("anneal_sweeps", "settle_sweeps"):
@@ -65,18 +102,30 @@ class SamplerSettings:
             _check_int(name, getattr(self, name), 1)
         if not 0.0 < self.target_accept < 1.0:
             raise ValueError(f"target_accept: must be in (0, 1), got {self.target_accept!r}")
-        for name in ("adapt_gain", "initial_step"):
+        for name in ("adapt_gain", "initial_step", "relax_gtol", "hmc_step"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 raise ValueError(f"{name}: must be a positive number, got {v!r}")
 
     @property
+    def metropolis_anneal(self) -> int:
+        """Annealing sweeps of the Metropolis burn-in (none when seeded by relaxation)."""
+        return self.anneal_sweeps if self.burnin == "paper" else 0
+
+    @property
+    def metropolis_sweeps(self) -> int:
+        """Sweeps [0, metropolis_sweeps) use the Metropolis kernel; HMC follows."""
+        if self.kernel == "metropolis":
+            return self.metropolis_anneal + self.settle_sweeps
+        return self.anneal_sweeps + self.settle_sweeps if self.burnin == "paper" else 0
+
+    @property
     def burnin_sweeps(self) -> int:
-        return self.anneal_sweeps + self.settle_sweeps
+        return self.metropolis_sweeps + (self.hmc_warmup if self.kernel == "hmc" else 0)
 
     def beta(self, sweep: int) -> float:
         """beta at a 0-based sweep index."""
-        return float(beta_at(sweep, float(self.beta0), self.anneal_sweeps))
+        return float(beta_at(sweep, float(self.beta0), self.metropolis_anneal))
 
     def recorded_between(self, start: int, stop: int, stride: int) -> int:
         """How many sweeps in [start, stop) are recorded sweeps r with r % stride == 0."""
@@ -85,6 +134,10 @@ class SamplerSettings:
         if r1 <= r0:
             return 0
         return -(-r1 // stride) - (-(-r0 // stride))
+
+
+KERNELS = ("metropolis", "hmc")
+BURNINS = ("paper", "relax")
 
 
 def _check_int(name, value, minimum):
@@ -100,6 +153,10 @@ class ChainState:
     accepted_path : (m+1, D) int64, accepted_params : (K,) int64 (adaptation counters),
     accept_window : (6,) int64 (accepted/attempted per class since the last trace point),
     rng_state : the PCG64 bit-generator state dict, moments over ((m+1) D + K) values.
+    hmc_step : (1,) the HMC leapfrog step, hmc_accepted : (1,) int64 (its adaptation
+    counter), precond_band : (N, 2D) and precond_border : (N + K, K), the Cholesky
+    factor of the HMC mass matrix (empty until HMC starts; :mod:`depi.kernels.banded`),
+    relax_actions : A0 of the seeding relaxations (empty for the paper's burn-in).
     """
 
     path: np.ndarray
@@ -112,6 +169,11 @@ class ChainState:
     sweep: int
     rng_state: dict
     moments: Moments
+    hmc_step: np.ndarray = field(default_factory=lambda: np.full(1, np.nan))
+    hmc_accepted: np.ndarray = field(default_factory=lambda: np.zeros(1, np.int64))
+    precond_band: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    precond_border: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    relax_actions: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def copy(self) -> ChainState:
         import copy
@@ -192,9 +254,17 @@ def random_start(problem: Problem, rng: np.random.Generator) -> tuple[np.ndarray
 
 def init_state(problem: Problem, settings: SamplerSettings, seed) -> ChainState:
     """A chain's starting state from ``seed`` (int or ``numpy.random.SeedSequence``):
-    :func:`random_start` drawn from the chain's own generator."""
+    :func:`random_start` drawn from the chain's own generator, or with ``burnin:
+    relax`` the lowest of the relaxations from its random starts
+    (:func:`depi.burnin.seed_by_relaxation`)."""
     rng = np.random.Generator(np.random.PCG64(seed))
-    path, params = random_start(problem, rng)
+    relax_actions = np.zeros(0)
+    if settings.burnin == "relax":
+        from depi.burnin import seed_by_relaxation
+
+        path, params, relax_actions = seed_by_relaxation(problem, settings, rng)
+    else:
+        path, params = random_start(problem, rng)
     s = float(settings.initial_step)
     return ChainState(
         path=path,
@@ -207,6 +277,8 @@ def init_state(problem: Problem, settings: SamplerSettings, seed) -> ChainState:
         sweep=0,
         rng_state=rng.bit_generator.state,
         moments=Moments.empty((problem.m + 1) * problem.D + problem.K),
+        hmc_step=np.full(1, float(settings.hmc_step)),
+        relax_actions=np.asarray(relax_actions, dtype=float),
     )
 
 
@@ -269,32 +341,57 @@ def sample(
     t_start = time.perf_counter()
     t_report = t_start
     done = start
+    met_end = settings.metropolis_sweeps
     while done < stop:
         n = min(block, stop - done)
+        if done < met_end:
+            n = min(n, met_end - done)
         if moments_every > 0 and done + n > burnin:
             # End the block where the running moments are to be copied out.
             next_copy = burnin + ((max(done, burnin) - burnin) // moments_every + 1) * moments_every
             n = min(n, next_copy - done)
+        if done >= met_end and state.precond_band.size == 0:
+            from depi.burnin import preconditioner
+
+            state.precond_band, state.precond_border = preconditioner(problem, path, params, settings)
         t0 = time.perf_counter()
-        kernels.run_sweeps(
-            path, params, state.step_path, state.step_params,
-            state.accepted_path, state.accepted_params,
-            Fc, g, Fs, gs,
-            problem.y0, problem.obs.mask, problem.observed, problem.reads,
-            problem.touch, problem.ntouch, problem.lo, problem.hi,
-            problem.Rm, problem.Rf, hdt, problem.kind,
-            float(settings.beta0), settings.anneal_sweeps, settings.settle_sweeps,
-            settings.adapt_every, float(settings.adapt_gain), float(settings.target_accept),
-            settings.thin, settings.end_stride, settings.trace_stride,
-            rng, done, n,
-            count, mom.mean, mom.m2, mom.m3, mom.m4, zbuf,
-            trace.samples_path, trace.samples_params, trace.sample_sweep,
-            trace.end_x, trace.end_params, trace.end_sweep,
-            trace.trace_sweep, trace.beta, trace.action_meas, trace.action_model,
-            trace.accept, trace.params,
-            snapshot_every, trace.snap_sweep, trace.snap_path, trace.snap_params,
-            state.accept_window, cursor,
-        )  # fmt: skip
+        if done < met_end:
+            kernels.run_sweeps(
+                path, params, state.step_path, state.step_params,
+                state.accepted_path, state.accepted_params,
+                Fc, g, Fs, gs,
+                problem.y0, problem.obs.mask, problem.observed, problem.reads,
+                problem.touch, problem.ntouch, problem.lo, problem.hi,
+                problem.Rm, problem.Rf, hdt, problem.kind,
+                float(settings.beta0), settings.metropolis_anneal, met_end - settings.metropolis_anneal,
+                settings.adapt_every, float(settings.adapt_gain), float(settings.target_accept),
+                settings.thin, settings.end_stride, settings.trace_stride,
+                rng, done, n,
+                count, mom.mean, mom.m2, mom.m3, mom.m4, zbuf,
+                trace.samples_path, trace.samples_params, trace.sample_sweep,
+                trace.end_x, trace.end_params, trace.end_sweep,
+                trace.trace_sweep, trace.beta, trace.action_meas, trace.action_model,
+                trace.accept, trace.params,
+                snapshot_every, trace.snap_sweep, trace.snap_path, trace.snap_params,
+                state.accept_window, cursor,
+            )  # fmt: skip
+        else:
+            kernels.run_hmc(
+                path, params, state.hmc_step, state.hmc_accepted, state.precond_band, state.precond_border,
+                problem.y0, problem.obs.mask, problem.reads, problem.lo, problem.hi,
+                problem.Rm, problem.Rf, hdt, problem.kind,
+                settings.hmc_leapfrog, float(settings.hmc_jitter), burnin, settings.hmc_adapt_every,
+                float(settings.adapt_gain), float(settings.hmc_target_accept),
+                settings.thin, settings.end_stride, settings.trace_stride,
+                rng, done, n,
+                count, mom.mean, mom.m2, mom.m3, mom.m4,
+                trace.samples_path, trace.samples_params, trace.sample_sweep,
+                trace.end_x, trace.end_params, trace.end_sweep,
+                trace.trace_sweep, trace.beta, trace.action_meas, trace.action_model,
+                trace.accept, trace.params,
+                snapshot_every, trace.snap_sweep, trace.snap_path, trace.snap_params,
+                state.accept_window, cursor,
+            )  # fmt: skip
         elapsed = time.perf_counter() - t0
         done += n
         if moments_every > 0 and done > burnin and (done - burnin) % moments_every == 0:

@@ -54,6 +54,11 @@ _STATE_ARRAYS = {
     "accepted_path": ("time", "component"),
     "accepted_params": ("parameter",),
     "accept_window": ("counter",),
+    "hmc_step": ("scalar",),
+    "hmc_accepted": ("scalar",),
+    "precond_band": ("site", "band"),
+    "precond_border": ("site_or_parameter", "parameter"),
+    "relax_actions": ("relaxation",),
 }
 _MOMENT_ARRAYS = ("mean", "m2", "m3", "m4")
 _TRACE_DIMS = {

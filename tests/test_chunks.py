@@ -1,16 +1,27 @@
 """Running k chunks with a zarr save/load between each is bit-identical to one run."""
 
 import numpy as np
+import pytest
 from conftest import random_problem
 
 from depi import storage
 from depi.sampler import SamplerSettings, Trace, init_state, sample
 
 
-def test_chunked_run_is_bit_identical(tmp_path):
+# Metropolis with the paper's burn-in; HMC after the paper's burn-in (the switch from
+# Metropolis to HMC inside a chunk) and HMC seeded by relaxations.
+KERNELS = [
+    dict(kernel="metropolis", burnin="paper", anneal_sweeps=300, settle_sweeps=150),
+    dict(kernel="hmc", burnin="paper", anneal_sweeps=200, settle_sweeps=100, hmc_warmup=150),
+    dict(kernel="hmc", burnin="relax", relax_starts=2, hmc_warmup=450, hmc_leapfrog=3),
+]
+
+
+@pytest.mark.parametrize("kernel", KERNELS, ids=lambda k: f"{k['kernel']}-{k['burnin']}")
+def test_chunked_run_is_bit_identical(tmp_path, kernel):
     problem = random_problem("lorenz96", 8, 12, 21, measurement="lorentzian")
-    cfg = SamplerSettings(anneal_sweeps=300, settle_sweeps=150, adapt_every=25, thin=7, end_stride=3,
-                          trace_stride=11)  # fmt: skip
+    cfg = SamplerSettings(adapt_every=25, thin=7, end_stride=3, trace_stride=11, hmc_adapt_every=10, **kernel)
+    assert cfg.burnin_sweeps == 450
     total = 1_000
     whole = init_state(problem, cfg, 99)
     whole_trace = sample(problem, cfg, whole, total)
@@ -32,7 +43,8 @@ def test_chunked_run_is_bit_identical(tmp_path):
     assert state.sweep == whole.sweep == total
     assert state.rng_state == whole.rng_state
     for name in ("path", "params", "step_path", "step_params", "accepted_path", "accepted_params",
-                 "accept_window"):  # fmt: skip
+                 "accept_window", "hmc_step", "hmc_accepted", "precond_band", "precond_border",
+                 "relax_actions"):  # fmt: skip
         np.testing.assert_array_equal(getattr(state, name), getattr(whole, name), err_msg=name)
     assert state.moments.count == whole.moments.count == total - 450
     for name in ("mean", "m2", "m3", "m4"):
@@ -40,3 +52,5 @@ def test_chunked_run_is_bit_identical(tmp_path):
     for name in vars(whole_trace):
         np.testing.assert_array_equal(getattr(chunked_trace, name), getattr(whole_trace, name), err_msg=name)
     assert len(whole_trace.sample_sweep) == len(range(450, total, 7))
+    # The kernel moves: some proposals accepted after burn-in, not all.
+    assert 0.05 < np.nanmean(whole_trace.accept[whole_trace.trace_sweep >= 450]) < 0.99

@@ -15,8 +15,16 @@ Z = 4.0  # allowed deviation in Monte Carlo standard errors
 CHAINS = 4
 
 
-@pytest.fixture(scope="module")
-def run():
+# (settings, recorded sweeps or transitions): the single-site Metropolis kernel, and the
+# preconditioned HMC kernel seeded by relaxations.
+KERNELS = {
+    "metropolis": (dict(anneal_sweeps=0, settle_sweeps=5_000, thin=10, adapt_every=50), 200_000),
+    "hmc": (dict(kernel="hmc", burnin="relax", relax_starts=2, hmc_warmup=1_000, hmc_leapfrog=4, thin=1), 20_000),
+}
+
+
+@pytest.fixture(scope="module", params=sorted(KERNELS))
+def run(request):
     D, m = 4, 10
     rng = np.random.default_rng(11)
     mask = np.zeros((m + 1, D), bool)
@@ -26,8 +34,8 @@ def run():
     mask[::2, :] = True
     y = rng.normal(1.0, 1.0, size=(m + 1, D))
     problem = Problem(get_model("linear"), Observations(np.where(mask, y, np.nan), mask, 0.3), Rm=4.0, Rf=4.0)
-    cfg = SamplerSettings(anneal_sweeps=0, settle_sweeps=5_000, thin=10, adapt_every=50)
-    record = 200_000
+    settings, record = KERNELS[request.param]
+    cfg = SamplerSettings(**settings)
     seeds = np.random.SeedSequence(5).spawn(CHAINS)
     states, draws = [], []
     for seed in seeds:
@@ -37,7 +45,7 @@ def run():
         draws.append(np.concatenate([trace.samples_path.reshape(len(trace.sample_sweep), -1),
                                      trace.samples_params], axis=1))  # fmt: skip
     mean, cov = naive.gaussian_posterior(problem)
-    return problem, merge_all([s.moments for s in states]), np.stack(draws), mean, np.sqrt(np.diag(cov))
+    return problem, merge_all([s.moments for s in states]), np.stack(draws), mean, np.sqrt(np.diag(cov)), record
 
 
 def mcse(series):
@@ -46,20 +54,20 @@ def mcse(series):
 
 
 def test_posterior_is_proper_and_recorded_everything(run):
-    problem, moments, draws, mean, sd = run
-    assert moments.count == CHAINS * 200_000
+    problem, moments, draws, mean, sd, record = run
+    assert moments.count == CHAINS * record
     assert np.isfinite(sd).all() and (sd > 0).all()
     assert draws.shape == (CHAINS, 20_000, 45)
 
 
 def test_means_match_exact_posterior(run):
-    _, moments, draws, mean, sd = run
+    _, moments, draws, mean, sd, _ = run
     z = (moments.mean - mean) / mcse(draws)
     assert np.abs(z).max() < Z, f"worst |z| = {np.abs(z).max():.2f} at site {np.abs(z).argmax()}"
 
 
 def test_rms_matches_exact_posterior(run):
-    _, moments, draws, mean, sd = run
+    _, moments, draws, mean, sd, _ = run
     # Influence function of the standard deviation: ((x - mu)^2 - sd^2) / (2 sd).
     infl = ((draws - mean) ** 2 - sd**2) / (2 * sd)
     z = (moments.rms - sd) / mcse(infl)
@@ -67,7 +75,7 @@ def test_rms_matches_exact_posterior(run):
 
 
 def test_skewness_and_kurtosis_consistent_with_zero(run):
-    _, moments, draws, mean, sd = run
+    _, moments, draws, mean, sd, _ = run
     u = (draws - mean) / sd
     # Influence functions of sample skewness and excess kurtosis at a Gaussian.
     z_skew = moments.skewness / mcse(u**3 - 3 * u)
@@ -78,7 +86,7 @@ def test_skewness_and_kurtosis_consistent_with_zero(run):
 
 def test_wrong_posterior_would_be_detected(run):
     """The tolerance is tight enough to see a 5% error in the posterior spread."""
-    _, moments, draws, mean, sd = run
+    _, moments, draws, mean, sd, _ = run
     infl = ((draws - mean) ** 2 - sd**2) / (2 * sd)
     z = (moments.rms - 1.05 * sd) / mcse(infl)
     assert np.abs(z).max() > Z

@@ -61,13 +61,21 @@ def action_gradient(path, params, y, mask, reads, Rm, Rf, hdt, kind, gpath, gpar
     Returns A0. Rf here is the effective model weight (beta Rf while annealing).
     """
     m1, D = path.shape
-    R = reads.shape[1]
-    K = params.shape[0]
     Fc = np.empty((m1, D))
     g = np.empty((m1 - 1, D))
+    dx = np.empty(reads.shape[1])
+    dp = np.empty(params.shape[0])
+    return gradient_into(path, params, y, mask, reads, Rm, Rf, hdt, kind, Fc, g, dx, dp, gpath, gparams)
+
+
+def gradient_into(path, params, y, mask, reads, Rm, Rf, hdt, kind, Fc, g, dx, dp, gpath, gparams):
+    """:func:`action_gradient` with caller-provided work arrays ``Fc : (m+1, D)``,
+    ``g : (m, D)``, ``dx : (R,)``, ``dp : (K,)`` (no allocation: for the HMC kernel).
+    On return ``Fc`` and ``g`` hold F and g of the path."""
+    m1, D = path.shape
+    R = reads.shape[1]
+    K = params.shape[0]
     fill_cache(path, params, reads, hdt, Fc, g)
-    dx = np.empty(R)
-    dp = np.empty(K)
     gpath[:, :] = 0.0
     gparams[:] = 0.0
     for n in range(m1):

@@ -1,0 +1,131 @@
+"""Cholesky factors of symmetric positive definite band matrices with a dense border.
+
+The Gauss-Newton Hessian of A0 over z = (path in time-major order, parameters) is a band
+matrix (x(n) couples only with x(n-1), x(n), x(n+1): lower bandwidth ``w`` = 2D - 1)
+bordered by K dense rows and columns for the parameters, which every model term reads:
+
+    H = [[A, B], [B^T, C]],   A : (N, N) band,  B : (N, K),  C : (K, K).
+
+Its factor H = L L^T is L = [[L_A, 0], [W^T, L_S]] with A = L_A L_A^T, W = L_A^{-1} B and
+L_S L_S^T = C - W^T W. Storage: ``band[i, j] = L_A[i, i - j]`` for j = 0..w (lower band
+rows), ``border`` is (N + K, K): W in the first N rows, L_S in the last K.
+Cost: factor O(N w^2), each triangular solve O(N w). Not model-specific: plain jit.
+"""
+
+import numpy as np
+
+from depi._jit import jit
+
+
+@jit
+def band_cholesky(band):
+    """In place: the lower band of A (``band[i, j] = A[i, i - j]``) becomes that of L_A.
+    Raises if A is not positive definite."""
+    N, w1 = band.shape
+    w = w1 - 1
+    for i in range(N):
+        for j in range(max(0, i - w), i + 1):
+            # L[i, j] = (A[i, j] - sum_k L[i, k] L[j, k]) / L[j, j], k < j in both bands.
+            s = band[i, i - j]
+            for k in range(max(0, i - w), j):
+                s -= band[i, i - k] * band[j, j - k]
+            if j < i:
+                band[i, i - j] = s / band[j, 0]
+            else:
+                if not s > 0.0:
+                    raise ValueError("band_cholesky: matrix is not positive definite")
+                band[i, 0] = np.sqrt(s)
+
+
+@jit
+def band_solve_lower(band, v):
+    """In place: v <- L_A^{-1} v."""
+    N, w1 = band.shape
+    w = w1 - 1
+    for i in range(N):
+        s = v[i]
+        for j in range(1, min(w, i) + 1):
+            s -= band[i, j] * v[i - j]
+        v[i] = s / band[i, 0]
+
+
+@jit
+def band_solve_upper(band, v):
+    """In place: v <- L_A^{-T} v."""
+    N, w1 = band.shape
+    w = w1 - 1
+    for i in range(N - 1, -1, -1):
+        v[i] /= band[i, 0]
+        x = v[i]
+        # Row i of L_A^T has L_A[i, i - j] in column i - j: eliminate x from those rows.
+        for j in range(1, min(w, i) + 1):
+            v[i - j] -= band[i, j] * x
+
+
+@jit
+def bordered_cholesky(band, border, C):
+    """Factor H = [[A, B], [B^T, C]]: ``band`` holds A's lower band and ``border[:N]``
+    holds B on entry; on return they hold L_A and W, and ``border[N:]`` holds L_S."""
+    N = band.shape[0]
+    K = C.shape[0]
+    band_cholesky(band)
+    col = np.empty(N)
+    for k in range(K):
+        for i in range(N):
+            col[i] = border[i, k]
+        band_solve_lower(band, col)
+        for i in range(N):
+            border[i, k] = col[i]
+    S = C.copy()
+    for k in range(K):
+        for l in range(K):
+            s = 0.0
+            for i in range(N):
+                s += border[i, k] * border[i, l]
+            S[k, l] -= s
+    for k in range(K):
+        for l in range(k + 1):
+            s = S[k, l]
+            for j in range(l):
+                s -= border[N + k, j] * border[N + l, j]
+            if l < k:
+                border[N + k, l] = s / border[N + l, l]
+            else:
+                if not s > 0.0:
+                    raise ValueError("bordered_cholesky: matrix is not positive definite")
+                border[N + k, k] = np.sqrt(s)
+        for l in range(k + 1, K):
+            border[N + k, l] = 0.0
+
+
+@jit
+def solve_lower(band, border, v):
+    """In place: v <- L^{-1} v for v = (v_path (N), v_params (K))."""
+    N = band.shape[0]
+    K = border.shape[1]
+    band_solve_lower(band, v[:N])
+    for k in range(K):
+        s = v[N + k]
+        for i in range(N):
+            s -= border[i, k] * v[i]
+        for j in range(k):
+            s -= border[N + k, j] * v[N + j]
+        v[N + k] = s / border[N + k, k]
+
+
+@jit
+def solve_upper(band, border, v):
+    """In place: v <- L^{-T} v."""
+    N = band.shape[0]
+    K = border.shape[1]
+    for k in range(K - 1, -1, -1):
+        s = v[N + k]
+        for j in range(k + 1, K):
+            s -= border[N + j, k] * v[N + j]
+        v[N + k] = s / border[N + k, k]
+    for i in range(N):
+        s = 0.0
+        for k in range(K):
+            s += border[i, k] * v[N + k]
+        v[i] -= s
+    band_solve_upper(band, v[:N])
