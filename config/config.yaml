@@ -5,6 +5,13 @@
 # 1,200,000 recorded sweeps.
 # Paper reports: f = 8.25 +- 0.09; skewness and kurtosis near 0 in the window, growing
 # in the forecast; x_19 (unobserved) tracks the truth in both windows.
+#
+# The posterior is the paper's; the way of sampling it is depi's default, chosen by
+# measurement (README: Sampling): each chain starts from the lowest of 8 relaxations of
+# A0 (burnin: relax, which finds the right basin where annealed single-site Metropolis
+# can settle in a wrong one) and samples with HMC preconditioned by the Gauss-Newton
+# Hessian (kernel: hmc), whose transitions count as "sweeps" below. The paper's own
+# protocol, Metropolis sweeps after annealing, is config/paper-protocol.yaml.
 experiment: paper
 model:
   name: lorenz96
@@ -25,24 +32,36 @@ action:
   Rf: 100.0
   measurement: gaussian
 sampler:
+  kernel: hmc
+  burnin: relax
+  relax_starts: 8
+  relax_ladder: 6
+  relax_gtol: 0.1
+  hmc_warmup: 1000
+  hmc_leapfrog: 8
+  hmc_step: 0.2
+  hmc_jitter: 0.2
+  hmc_adapt_every: 20
+  hmc_target_accept: 0.8
   beta0: 0.01
+  # Used by burnin: paper / kernel: metropolis only:
   anneal_sweeps: 200000
   settle_sweeps: 100000
-  thin: 500
-  end_stride: 100
-  trace_stride: 100
   adapt_every: 100
   adapt_gain: 1.0
   target_accept: 0.4
   initial_step: 0.5
+  thin: 10
+  end_stride: 10
+  trace_stride: 10
 run:
-  record_sweeps: 1200000
+  record_sweeps: 20000
   chunks: 4
   chains: 4
   seed: 1
 recording:
   enabled: true
-  path_every: 1000
-  moments_every: 50000
+  path_every: 20
+  moments_every: 1000
 figures:
   components: [0, 19]

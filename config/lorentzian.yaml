@@ -21,25 +21,6 @@ action:
   Rm: 8.0
   Rf: 100.0
   measurement: lorentzian
-sampler:
-  beta0: 0.01
-  anneal_sweeps: 200000
-  settle_sweeps: 100000
-  thin: 500
-  end_stride: 100
-  trace_stride: 100
-  adapt_every: 100
-  adapt_gain: 1.0
-  target_accept: 0.4
-  initial_step: 0.5
-run:
-  record_sweeps: 1200000
-  chunks: 4
-  chains: 4
-  seed: 1
-recording:
-  enabled: true
-  path_every: 1000
-  moments_every: 50000
 figures:
   components: [0, 19]
+# sampler, run, recording: as config/config.yaml (relaxation seeding + HMC).

@@ -96,6 +96,28 @@ class LandscapeConfig:
 
 
 @dataclass(frozen=True)
+class SeedsConfig:
+    """The seed ensemble (``mode: seeds``): twin data sets ``first .. first + count - 1``
+    (twin.seed replaced; different truth and noise) through the same experiment."""
+
+    count: int = 10
+    first: int = 1
+    reached_rmse: float = 0.5  # a seed is reached when its unobserved RMSE is below this
+
+    def __post_init__(self):
+        for name in ("count", "first"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < (1 if name == "count" else 0):
+                raise ValueError(f"{name}: must be an integer >= {1 if name == 'count' else 0}, got {v!r}")
+        if not self.reached_rmse > 0:
+            raise ValueError(f"reached_rmse: must be positive, got {self.reached_rmse!r}")
+
+    @property
+    def ids(self) -> list[int]:
+        return list(range(self.first, self.first + self.count))
+
+
+@dataclass(frozen=True)
 class ExperimentConfig:
     experiment: str = "paper"
     mode: str = "sampling"  # or "landscape"
@@ -108,10 +130,11 @@ class ExperimentConfig:
     figures: FiguresConfig = field(default_factory=FiguresConfig)
     recording: RecordingConfig = field(default_factory=RecordingConfig)
     landscape: LandscapeConfig = field(default_factory=LandscapeConfig)
+    seeds: SeedsConfig = field(default_factory=SeedsConfig)
 
     def __post_init__(self):
-        if self.mode not in ("sampling", "landscape"):
-            raise ValueError(f"mode: must be 'sampling' or 'landscape', got {self.mode!r}")
+        if self.mode not in MODES:
+            raise ValueError(f"mode: must be one of {list(MODES)}, got {self.mode!r}")
         if self.run.chunks < 1 or self.run.chains < 1 or self.run.record_sweeps < 1:
             raise ValueError(f"run: chunks, chains and record_sweeps must be >= 1, got {self.run}")
 
@@ -121,6 +144,13 @@ class ExperimentConfig:
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+    def for_seed(self, seed: int) -> ExperimentConfig:
+        """This experiment on twin data set ``seed`` (the seed ensemble's members)."""
+        return dataclasses.replace(self, twin=dataclasses.replace(self.twin, seed=int(seed)))
+
+
+MODES = ("sampling", "landscape", "seeds")
 
 
 _SECTIONS = {
@@ -132,6 +162,7 @@ _SECTIONS = {
     "figures": FiguresConfig,
     "recording": RecordingConfig,
     "landscape": LandscapeConfig,
+    "seeds": SeedsConfig,
 }
 
 

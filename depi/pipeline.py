@@ -103,8 +103,11 @@ def _advance(cfg, twin_path, chain, previous, start, stop, out, name, recording_
     data = storage.load_twin(twin_path)
     problem = make_problem(cfg, data)
     fp = fingerprint(cfg)
+    seed_seconds = 0.0
     if previous is None:
-        state = init_state(problem, cfg.sampler, chain_seed(cfg, chain))
+        t_seed = time.perf_counter()
+        state = init_state(problem, cfg.sampler, chain_seed(cfg, chain))  # burnin relax: the relaxations
+        seed_seconds = time.perf_counter() - t_seed
     else:
         state, _, attrs = storage.load_checkpoint(previous)
         old = attrs["info"].get("fingerprint")
@@ -125,7 +128,8 @@ def _advance(cfg, twin_path, chain, previous, start, stop, out, name, recording_
     trace = sample(problem, cfg.sampler, state, stop - start, progress=_progress_logger(f"chain {chain} {name}"),
                    snapshot_every=rec.path_every if rec else 0, moments_every=rec.moments_every if rec else 0)  # fmt: skip
     seconds = time.perf_counter() - t0
-    info = {"chain": chain, "step": name, "start": start, "stop": stop, "seconds": seconds, "fingerprint": fp}
+    info = {"chain": chain, "step": name, "start": start, "stop": stop, "seconds": seconds,
+            "seed_seconds": seed_seconds, "kernel": cfg.sampler.kernel, "fingerprint": fp}  # fmt: skip
     if rec is not None:
         t1 = time.perf_counter()
         recording.write(recording_out, experiment=cfg.experiment, chain=chain, obs=data.obs, truth=data.truth,
@@ -184,7 +188,9 @@ def chain_summary(cfg: ExperimentConfig, twin_path: Path, checkpoints: list[Path
     state, trace, _ = storage.load_checkpoint(checkpoints[-1])
     m1, D = problem.m + 1, problem.D
     mom = state.moments
-    seconds = sum(storage.load_checkpoint_info(p)["seconds"] for p in checkpoints)
+    infos = [storage.load_checkpoint_info(p) for p in checkpoints]
+    seconds = sum(i["seconds"] for i in infos)
+    burnin_seconds = sum(i["seconds"] + i.get("seed_seconds", 0.0) for i in infos if i["step"] == "anneal")
     summary = {
         **_param_stats(problem, mom, data),
         **_errors(mom.mean[: m1 * D].reshape(m1, D), mom.rms[: m1 * D].reshape(m1, D), data.truth[:m1],
@@ -195,6 +201,11 @@ def chain_summary(cfg: ExperimentConfig, twin_path: Path, checkpoints: list[Path
                                       np.nanmean(trace.accept, axis=0).tolist())) if trace.accept.size else None,
         "sweeps_recorded": int(mom.count),
         "seconds": seconds,
+        "burnin_seconds": burnin_seconds,
+        "cpu_seconds": seconds + sum(i.get("seed_seconds", 0.0) for i in infos),
+        "kernel": cfg.sampler.kernel,
+        "hmc_step": float(state.hmc_step[0]) if cfg.sampler.kernel == "hmc" else None,
+        "relax_actions": np.sort(state.relax_actions).tolist(),
     }  # fmt: skip
     out.write_text(json.dumps(summary, indent=2) + "\n")
 
@@ -269,11 +280,35 @@ def chain_diagnostics(cfg: ExperimentConfig, problem: Problem, chains: list[list
     return out
 
 
+def diagnostics_table(summary: dict) -> str:
+    """The convergence diagnostics as a tab-separated table (for the report): the worst
+    ESS and R-hat and where, then one row per chain."""
+    rows = [("quantity", "value", "where")]
+    for key, where in (("ess_min", "ess_min_where"), ("ess_tail_min", "ess_tail_min_where"),
+                       ("rhat_max", "rhat_max_where"), ("ess_f", None), ("rhat_f", None),
+                       ("ess_per_s_f", None), ("ess_per_s_worst", None)):  # fmt: skip
+        if key in summary:
+            v = summary[key]
+            rows.append((key, f"{v:.4g}" if isinstance(v, float) else str(v), summary.get(where, "") if where else ""))
+    for w in summary.get("warnings", []):
+        rows.append(("WARNING", w, ""))
+    rows.append(("chain", "action level (sd)", "acceptance observed / unobserved / parameters"))
+    levels = summary.get("action_level_per_chain", [])
+    sds = summary.get("action_sd_per_chain", [])
+    for c, chain in enumerate(summary.get("per_chain", [])):
+        acc = chain.get("accept_last_chunk") or {}
+        level = f"{levels[c]:.1f} ({sds[c]:.1f})" if c < len(levels) else ""
+        rows.append((str(c), level, " / ".join(f"{acc.get(k, float('nan')):.2f}"
+                                              for k in ("observed", "unobserved", "parameters"))))  # fmt: skip
+    return "\n".join("\t".join(r) for r in rows) + "\n"
+
+
 def summarize(cfg: ExperimentConfig, twin_path: Path, posterior: Path, forecast_path: Path | None,
               chain_summaries: list[Path], moments_out: Path, summary_out: Path,
-              checkpoints: list[list[Path]] | None = None) -> None:  # fmt: skip
+              checkpoints: list[list[Path]] | None = None, diagnostics_out: Path | None = None) -> None:  # fmt: skip
     """``moments.zarr`` over both windows and ``summary.json`` (with convergence
-    diagnostics when the chains' checkpoints are given)."""
+    diagnostics when the chains' checkpoints are given; their table in
+    ``diagnostics_out``)."""
     data = storage.load_twin(twin_path)
     problem = make_problem(cfg, data)
     m1, D = problem.m + 1, problem.D
@@ -300,6 +335,9 @@ def summarize(cfg: ExperimentConfig, twin_path: Path, posterior: Path, forecast_
     window = slice(0, last + 1)
     summary = {
         "experiment": cfg.experiment,
+        "twin_seed": cfg.twin.seed,
+        "kernel": cfg.sampler.kernel,
+        "burnin": cfg.sampler.burnin,
         **_param_stats(problem, mom, data),
         **_errors(fields["mean"][window], fields["rms"][window], data.truth[window], problem.observed),
         **summary_fc,
@@ -322,10 +360,13 @@ def summarize(cfg: ExperimentConfig, twin_path: Path, posterior: Path, forecast_
         "chains": len(chains),
         "sweeps_recorded": int(mom.count),
         "sampling_seconds": float(sum(c["seconds"] for c in chains)),
+        "cpu_seconds": float(sum(c["cpu_seconds"] for c in chains)),
         "wall_seconds": float(time.time() - storage.load_twin_attrs(twin_path)["started"]),
         "per_chain": chains,
     })  # fmt: skip
     summary_out.write_text(json.dumps(summary, indent=2) + "\n")
+    if diagnostics_out is not None:
+        diagnostics_out.write_text(diagnostics_table(summary))
     log.info("summary: %s", {k: v for k, v in summary.items() if k != "per_chain"})
 
 
@@ -419,6 +460,49 @@ def landscape_summary(cfg: ExperimentConfig, batches: dict, out: Path, figure_ou
     plt.close(fig)
 
 
+# The seed ensemble -----------------------------------------------------------------------------
+SEED_COLUMNS = ("seed", "reached", "action_level", "f_mean", "f_sd", "rmse_observed", "rmse_unobserved",
+                "coverage_1sigma", "rhat_max", "ess_min", "cpu_seconds", "warnings")  # fmt: skip
+
+
+def seeds_summary(cfg: ExperimentConfig, summaries: list[Path], out: Path, table: Path) -> None:
+    """``seeds.json`` (``reached``, ``total``, ``seeds``: one record per twin data set) and
+    the same as a tab-separated table for the report."""
+    records = []
+    for p in summaries:
+        s = json.loads(Path(p).read_text())
+        levels = s.get("action_level_per_chain") or [np.nan]
+        records.append({
+            "seed": s["twin_seed"],
+            "reached": bool(s["rmse_unobserved"] is not None and s["rmse_unobserved"] < cfg.seeds.reached_rmse),
+            "action_level": float(np.mean(levels)),
+            "action_level_per_chain": levels,
+            **{k: s.get(k) for k in SEED_COLUMNS if k not in ("seed", "reached", "action_level", "warnings")},
+            "warnings": len(s.get("warnings", [])),
+            "warning_text": s.get("warnings", []),
+        })  # fmt: skip
+    records.sort(key=lambda r: r["seed"])
+    result = {
+        "experiment": cfg.experiment,
+        "reached": sum(r["reached"] for r in records),
+        "total": len(records),
+        "reached_rmse": cfg.seeds.reached_rmse,
+        "kernel": cfg.sampler.kernel,
+        "burnin": cfg.sampler.burnin,
+        "cpu_seconds_per_seed": float(np.mean([r["cpu_seconds"] for r in records])),
+        "seeds": records,
+    }
+    out.write_text(json.dumps(result, indent=2) + "\n")
+
+    def cell(v):
+        return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+    lines = ["\t".join(SEED_COLUMNS)] + ["\t".join(cell(r[c]) for c in SEED_COLUMNS) for r in records]
+    table.write_text("\n".join(lines) + "\n")
+    log.info("seeds: reached %d of %d (unobserved RMSE < %g)", result["reached"], result["total"],
+             cfg.seeds.reached_rmse)  # fmt: skip
+
+
 # The Snakemake entry point ---------------------------------------------------------------------
 def _optional(files, name: str) -> Path | None:
     return Path(getattr(files, name)) if name in files.keys() else None
@@ -433,6 +517,8 @@ def from_snakemake(smk) -> None:
                         handlers=[logging.FileHandler(smk.log[0]), logging.StreamHandler()])  # fmt: skip
     cfg = from_dict(dict(smk.config))
     i, o, w, st = smk.input, smk.output, smk.wildcards, storage.store_of
+    if "seed" in w.keys():  # a member of the seed ensemble
+        cfg = cfg.for_seed(int(w.seed))
     rule = smk.rule
     if rule == "twin":
         twin(cfg, st(o.twin))
@@ -454,7 +540,7 @@ def from_snakemake(smk) -> None:
         for p in i.checkpoints:  # .../chains/chain_CC/chunk_KKKK.zarr/zarr.json, in order
             by_chain.setdefault(st(p).parent.name, []).append(st(p))
         summarize(cfg, st(i.twin), st(i.posterior), fc, [Path(p) for p in i.chains], st(o.moments), Path(o.summary),
-                  [by_chain[c] for c in sorted(by_chain)])  # fmt: skip
+                  [by_chain[c] for c in sorted(by_chain)], Path(o.diagnostics))  # fmt: skip
     elif rule == "relax_batch":
         relax_batch(cfg, st(i.twin), int(w.L), float(w.Rf), int(w.b), Path(o.batch))
     elif rule == "landscape":
@@ -463,6 +549,8 @@ def from_snakemake(smk) -> None:
             L, Rf, _ = Path(p).stem.split("_")
             grouped.setdefault((int(L[1:]), float(Rf[2:])), []).append(p)
         landscape_summary(cfg, grouped, Path(o.landscape), Path(o.figure))
+    elif rule == "seeds":
+        seeds_summary(cfg, [Path(p) for p in i.summaries], Path(o.seeds), Path(o.table))
     elif rule == "figure":
         figure(cfg, st(i.twin), st(i.moments), int(w.component), Path(o.figure))
     else:

@@ -114,7 +114,7 @@ class SamplerSettings:
 
     @property
     def metropolis_sweeps(self) -> int:
-        """Sweeps [0, metropolis_sweeps) use the Metropolis kernel; HMC follows."""
+        """Metropolis sweeps of the burn-in. With kernel hmc, HMC follows them."""
         if self.kernel == "metropolis":
             return self.metropolis_anneal + self.settle_sweeps
         return self.anneal_sweeps + self.settle_sweeps if self.burnin == "paper" else 0
@@ -341,7 +341,8 @@ def sample(
     t_start = time.perf_counter()
     t_report = t_start
     done = start
-    met_end = settings.metropolis_sweeps
+    # Sweeps before met_end are Metropolis sweeps (all of them with kernel metropolis).
+    met_end = settings.metropolis_sweeps if settings.kernel == "hmc" else stop
     while done < stop:
         n = min(block, stop - done)
         if done < met_end:
@@ -363,7 +364,7 @@ def sample(
                 problem.y0, problem.obs.mask, problem.observed, problem.reads,
                 problem.touch, problem.ntouch, problem.lo, problem.hi,
                 problem.Rm, problem.Rf, hdt, problem.kind,
-                float(settings.beta0), settings.metropolis_anneal, met_end - settings.metropolis_anneal,
+                float(settings.beta0), settings.metropolis_anneal, settings.metropolis_sweeps - settings.metropolis_anneal,
                 settings.adapt_every, float(settings.adapt_gain), float(settings.target_accept),
                 settings.thin, settings.end_stride, settings.trace_stride,
                 rng, done, n,

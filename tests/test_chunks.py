@@ -52,5 +52,7 @@ def test_chunked_run_is_bit_identical(tmp_path, kernel):
     for name in vars(whole_trace):
         np.testing.assert_array_equal(getattr(chunked_trace, name), getattr(whole_trace, name), err_msg=name)
     assert len(whole_trace.sample_sweep) == len(range(450, total, 7))
+    # The recorded sweeps are the configured kernel's: HMC builds its preconditioner, Metropolis never.
+    assert (state.precond_band.size > 0) == (cfg.kernel == "hmc")
     # The kernel moves: some proposals accepted after burn-in, not all.
     assert 0.05 < np.nanmean(whole_trace.accept[whole_trace.trace_sweep >= 450]) < 0.99

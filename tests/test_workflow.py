@@ -19,6 +19,18 @@ ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile")]
 
 
+def merged_config(name):
+    """config/<name>.yaml over config/config.yaml, as snakemake merges --configfile, as depi sees it."""
+    from depi.config import from_dict
+
+    def deep(a, b):
+        return {**a, **{k: deep(a[k], v) if isinstance(v, dict) and isinstance(a.get(k), dict) else v
+                        for k, v in b.items()}}  # fmt: skip
+
+    base = yaml.safe_load((ROOT / "config/config.yaml").read_text())
+    return from_dict(deep(base, yaml.safe_load((ROOT / f"config/{name}.yaml").read_text())))
+
+
 def snakemake(workdir, *args, check=True, **kw):
     """Run snakemake in ``workdir`` (a fresh results tree) with the repository's workflow
     and its default profile, as `snakemake --cores 2 ...` from the repository root would."""
@@ -52,12 +64,14 @@ def test_outputs(test_run):
     assert summary["rmse_observed"] < cfg["twin"]["sigma"]  # better than the raw observations
     assert 0 < summary["wall_seconds"] < seconds + 1
     # Convergence diagnostics over the chains' thinned samples.
-    n_draws = cfg["run"]["record_sweeps"] // cfg["sampler"]["thin"]
+    n_draws = -(-cfg["run"]["record_sweeps"] // cfg["sampler"]["thin"])
     assert summary["draws_per_chain"] == n_draws
     assert 0 < summary["ess_min"] <= summary["ess_f"] * 10 and summary["rhat_max"] >= summary["rhat_f"] > 0.9
     assert summary["ess_per_s_f"] > 0 and summary["rhat_max_where"]
     assert len(summary["action_level_per_chain"]) == cfg["run"]["chains"]
     assert isinstance(summary["warnings"], list)
+    table = (root / "diagnostics.tsv").read_text()
+    assert summary["rhat_max_where"] in table and table.count("\n") >= 8 + cfg["run"]["chains"]
     ds = xr.open_zarr(root / "moments.zarr", consolidated=False)
     T = cfg["twin"]["m"] + cfg["twin"]["m_pred"] + 1
     for name in ("mean", "rms", "skewness", "kurtosis"):
@@ -77,10 +91,10 @@ def test_one_recording_per_chain(test_run):
     import rerun.chunk as rc
 
     root, _ = test_run
-    cfg = yaml.safe_load((ROOT / "config/test.yaml").read_text())
-    total = cfg["sampler"]["anneal_sweeps"] + cfg["sampler"]["settle_sweeps"] + cfg["run"]["record_sweeps"]
-    every = cfg["recording"]["path_every"]
-    for chain in range(cfg["run"]["chains"]):
+    cfg = merged_config("test")
+    total = cfg.total_sweeps
+    every = cfg.recording.path_every
+    for chain in range(cfg.run.chains):
         path = root / "recordings" / f"chain_{chain:02d}.rrd"
         subprocess.run([str(Path(sys.executable).with_name("rerun")), "rrd", "verify", str(path)], check=True,
                        capture_output=True)  # fmt: skip
@@ -153,8 +167,9 @@ def test_lint_is_clean():
 
 RESUME_CONFIG = {
     "experiment": "resume",
-    "sampler": {"anneal_sweeps": 3000, "settle_sweeps": 1000, "thin": 50, "end_stride": 50},
-    "run": {"record_sweeps": 60_000, "chunks": 3, "chains": 2},
+    # The default kernel (HMC, relaxation-seeded), small: a chunk takes a few seconds.
+    "sampler": {"relax_starts": 1, "relax_ladder": 3, "hmc_warmup": 200, "thin": 50, "end_stride": 50},
+    "run": {"record_sweeps": 12_000, "chunks": 3, "chains": 2},
     "twin": {"m_pred": 10},
 }
 
@@ -207,7 +222,7 @@ def test_sigkill_mid_chunk_then_resume_is_bit_identical(tmp_path):
 
 def test_changed_config_refuses_to_continue_old_chain(tmp_path):
     cfg = tmp_path / "a.yaml"
-    small = {"experiment": "change", "sampler": {"anneal_sweeps": 200, "settle_sweeps": 100},
+    small = {"experiment": "change", "sampler": {"relax_starts": 1, "relax_ladder": 2, "hmc_warmup": 100},
              "run": {"record_sweeps": 400, "chunks": 2, "chains": 1}, "twin": {"m_pred": 4}}  # fmt: skip
     cfg.write_text(yaml.safe_dump(small))
     snakemake(tmp_path, "--cores", "2", "--configfile", str(cfg), "--until", "anneal")
@@ -239,18 +254,24 @@ def test_schema_rejects_bad_config(tmp_path, patch, needle):
 
 
 def test_default_config_is_the_papers():
+    """config.yaml is the paper's experiment (data, action); paper-protocol.yaml is that and
+    the paper's sampling protocol, which is also what an omitted key means."""
     from depi.config import from_dict, load
 
     cfg = load(ROOT / "config/config.yaml")
+    proto = load(ROOT / "config/paper-protocol.yaml")
     defaults = from_dict({})
-    assert (cfg.twin, cfg.action, cfg.sampler, cfg.run) == (defaults.twin, defaults.action, defaults.sampler,
-                                                            defaults.run)  # fmt: skip
+    assert (proto.twin, proto.action, proto.sampler, proto.run) == (defaults.twin, defaults.action,
+                                                                    defaults.sampler, defaults.run)  # fmt: skip
+    assert (cfg.model, cfg.twin, cfg.action) == (proto.model, proto.twin, proto.action)
+    assert (cfg.sampler.kernel, cfg.sampler.burnin, proto.sampler.kernel, proto.sampler.burnin) == (
+        "hmc", "relax", "metropolis", "paper")
     assert (cfg.model.D, cfg.twin.m, cfg.twin.dt, cfg.twin.params["f"], cfg.twin.sigma) == (20, 80, 0.05, 8.17, 0.353)
     assert cfg.twin.observed == (0, 3, 5, 8, 10, 13, 15, 18) and cfg.twin.obs_stride == 2
     assert (cfg.action.Rm, cfg.action.Rf, cfg.sampler.beta0) == (8.0, 100.0, 0.01)
-    assert (cfg.sampler.anneal_sweeps, cfg.sampler.settle_sweeps, cfg.run.record_sweeps) == (200_000, 100_000,
-                                                                                           1_200_000)  # fmt: skip
-    assert cfg.twin.m_pred * cfg.twin.dt == pytest.approx(2.0) and cfg.run.chains == 4
+    assert (proto.sampler.anneal_sweeps, proto.sampler.settle_sweeps, proto.run.record_sweeps) == (
+        200_000, 100_000, 1_200_000)
+    assert cfg.twin.m_pred * cfg.twin.dt == pytest.approx(2.0) and cfg.run.chains == proto.run.chains == 4
 
 
 def test_depi_config_names_bad_keys():
@@ -262,3 +283,25 @@ def test_depi_config_names_bad_keys():
         from_dict({"run": {"chunks": 1.5}})
     with pytest.raises(ValueError, match=r"extra: unknown top-level key"):
         from_dict({"extra": 1})
+
+
+def test_seed_ensemble(tmp_path):
+    """mode seeds: the experiment once per twin data set, and seeds.json / seeds.tsv."""
+    snakemake(tmp_path, "--cores", "2", "--configfile", str(ROOT / "config/test-seeds.yaml"))
+    cfg = merged_config("test-seeds")
+    root = tmp_path / "results" / "test-seeds"
+    result = json.loads((root / "seeds.json").read_text())
+    assert result["total"] == cfg.seeds.count == len(result["seeds"])
+    assert result["reached"] == sum(r["reached"] for r in result["seeds"])
+    assert [r["seed"] for r in result["seeds"]] == cfg.seeds.ids
+    for r in result["seeds"]:
+        summary = json.loads((root / f"seed_{r['seed']:03d}" / "summary.json").read_text())
+        assert summary["twin_seed"] == r["seed"] and r["f_mean"] == summary["f_mean"]
+        assert r["reached"] == (summary["rmse_unobserved"] < cfg.seeds.reached_rmse)
+        for key in ("action_level", "f_sd", "rmse_observed", "coverage_1sigma", "rhat_max", "cpu_seconds"):
+            assert np.isfinite(r[key]), key
+    # Different data sets: other truth and noise.
+    truths = [zarr.open_group(root / f"seed_{s:03d}" / "twin.zarr", mode="r")["truth"][...] for s in cfg.seeds.ids]
+    assert not np.allclose(truths[0], truths[1])
+    rows = (root / "seeds.tsv").read_text().splitlines()
+    assert rows[0].split("\t")[:2] == ["seed", "reached"] and len(rows) == 1 + cfg.seeds.count

@@ -7,7 +7,10 @@ from depi.storage import marker
 validate(config, "../schemas/config.schema.yaml")
 CFG = from_dict(config)  # validates again, into depi's frozen dataclasses
 
-RESULTS = f"results/{CFG.experiment}"
+EXPERIMENT = f"results/{CFG.experiment}"
+# mode seeds: every sampling rule runs once per twin data set, under seed_SSS/.
+SEEDS = [f"{s:03d}" for s in CFG.seeds.ids] if CFG.mode == "seeds" else []
+RESULTS = f"{EXPERIMENT}/seed_{{seed}}" if SEEDS else EXPERIMENT
 CHAINS = list(range(CFG.run.chains))
 CHUNKS = list(range(CFG.run.chunks))
 HAS_PREDICTION = CFG.twin.m_pred > 0
@@ -21,11 +24,18 @@ wildcard_constraints:
     L=r"\d+",
     Rf=r"[0-9.]+",
     b=r"\d{3}",
+    seed=r"\d{3}",
 
 
 def store(name):
     """A zarr store under RESULTS, named by its zarr.json (written last, atomically)."""
     return marker(f"{RESULTS}/{name}")
+
+
+def concrete(path, wildcards):
+    """A path from an input function: the seed wildcard filled in (Snakemake fills
+    wildcards in plain input strings, not in what input functions return)."""
+    return path.replace("{seed}", wildcards.seed) if "seed" in wildcards.keys() else path
 
 
 def anneal_store(chain):
@@ -38,11 +48,12 @@ def chunk_store(chain, k):
 
 def previous_store(wildcards):
     k = int(wildcards.k)
-    return anneal_store(wildcards.chain) if k == 0 else chunk_store(wildcards.chain, k - 1)
+    return concrete(anneal_store(wildcards.chain) if k == 0 else chunk_store(wildcards.chain, k - 1), wildcards)
 
 
 def chain_stores(wildcards):
-    return [anneal_store(wildcards.chain)] + [chunk_store(wildcards.chain, k) for k in CHUNKS]
+    paths = [anneal_store(wildcards.chain)] + [chunk_store(wildcards.chain, k) for k in CHUNKS]
+    return [concrete(p, wildcards) for p in paths]
 
 
 def chain_ids():
@@ -71,6 +82,8 @@ def relax_minutes(seconds_per_relaxation=2.0, safety=5.0):
 def final_outputs():
     if CFG.mode == "landscape":
         return [f"{RESULTS}/landscape.json", f"{RESULTS}/figures/landscape.png"]
+    if CFG.mode == "seeds":
+        return [f"{EXPERIMENT}/seeds.json", f"{EXPERIMENT}/seeds.tsv"]
     out = [store("moments.zarr"), f"{RESULTS}/summary.json"]
     out += [f"{RESULTS}/figures/x{a:02d}.png" for a in COMPONENTS]
     if CFG.recording.enabled:
@@ -78,9 +91,13 @@ def final_outputs():
     return out
 
 
-# Sweep rate measured by benchmarks/bench_sampler.py: about 11,000 sweeps/s for
-# (m+1) D = 1620 sites, i.e. about 55 ns per site and sweep.
+# Rates measured here: Metropolis about 11,000 sweeps/s for (m+1) D = 1620 sites
+# (benchmarks/bench_sampler.py), 55 ns per site and sweep; HMC about 1,000 transitions/s
+# with 8 leapfrog steps (benchmarks/bench_ess.py), 80 ns per site and leapfrog step;
+# one Rf step of a seeding relaxation about 0.2 s at 1620 sites.
 SECONDS_PER_SITE_SWEEP = 55e-9
+SECONDS_PER_SITE_LEAPFROG = 80e-9
+SECONDS_PER_SITE_RELAX_STEP = 0.2 / 1620
 
 
 def sampling_mem_mb(sweeps, safety=3.0):
@@ -93,6 +110,20 @@ def sampling_mem_mb(sweeps, safety=3.0):
     return int(500 + safety * 8 * values / 1e6)
 
 
-def sampling_minutes(sweeps, safety=3.0):
+def chunk_range(k):
+    from depi.pipeline import chunk_bounds
+
+    return chunk_bounds(CFG)[k]
+
+
+def sampling_minutes(start, stop, safety=3.0):
+    """Runtime estimate of sweeps [start, stop) of a chain (plus the seeding relaxations
+    when start is 0), from the rates above."""
+    smp = CFG.sampler
     sites = (CFG.twin.m + 1) * CFG.model.D
-    return max(5, int(safety * sweeps * sites * SECONDS_PER_SITE_SWEEP / 60) + 5)
+    met = max(0, min(stop, smp.metropolis_sweeps) - start)
+    seconds = met * sites * SECONDS_PER_SITE_SWEEP
+    seconds += (stop - start - met) * sites * smp.hmc_leapfrog * SECONDS_PER_SITE_LEAPFROG
+    if start == 0 and smp.burnin == "relax":
+        seconds += smp.relax_starts * smp.relax_ladder * sites * SECONDS_PER_SITE_RELAX_STEP
+    return max(5, int(safety * seconds / 60) + 5)

@@ -42,11 +42,11 @@ rule summarize:
     input:
         unpack(
             lambda w: {
-                "twin": store("twin.zarr"),
-                "posterior": store("posterior.zarr"),
-                "chains": [f"{RESULTS}/chains/chain_{c}/summary.json" for c in chain_ids()],
-                "checkpoints": [chunk_store(c, k) for c in chain_ids() for k in CHUNKS],
-                **({"forecast": store("forecast.zarr")} if HAS_PREDICTION else {}),
+                "twin": concrete(store("twin.zarr"), w),
+                "posterior": concrete(store("posterior.zarr"), w),
+                "chains": [concrete(f"{RESULTS}/chains/chain_{c}/summary.json", w) for c in chain_ids()],
+                "checkpoints": [concrete(chunk_store(c, k), w) for c in chain_ids() for k in CHUNKS],
+                **({"forecast": concrete(store("forecast.zarr"), w)} if HAS_PREDICTION else {}),
             }
         ),
     output:
@@ -56,11 +56,36 @@ rule summarize:
             caption="../report/summary.rst",
             category="Summary",
         ),
+        diagnostics=report(
+            f"{RESULTS}/diagnostics.tsv",
+            caption="../report/diagnostics.rst",
+            category="Summary",
+        ),
     log:
         f"{RESULTS}/logs/summarize.log",
     threads: 1
     resources:
         mem_mb=2000,
+        runtime=5,
+    conda:
+        "../envs/depi.yaml"
+    script:
+        "../scripts/step.py"
+
+
+rule seeds:
+    """The seed ensemble's table: per twin data set, action level, f, RMSE, coverage,
+    R-hat, and whether the right basin was reached."""
+    input:
+        summaries=[f"{EXPERIMENT}/seed_{s}/summary.json" for s in SEEDS],
+    output:
+        seeds=f"{EXPERIMENT}/seeds.json",
+        table=report(f"{EXPERIMENT}/seeds.tsv", caption="../report/seeds.rst", category="Seeds"),
+    log:
+        f"{EXPERIMENT}/logs/seeds.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
         runtime=5,
     conda:
         "../envs/depi.yaml"

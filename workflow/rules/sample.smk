@@ -1,5 +1,6 @@
 rule anneal:
-    """Burn-in of one chain: annealing beta0 -> 1, then settling at beta = 1."""
+    """Burn-in of one chain: annealing beta0 -> 1 then settling at beta = 1 (burnin:
+    paper), or seeding from relaxations (burnin: relax); then the HMC warm-up (kernel: hmc)."""
     input:
         twin=store("twin.zarr"),
     output:
@@ -10,7 +11,7 @@ rule anneal:
     threads: 1
     resources:
         mem_mb=sampling_mem_mb(CFG.sampler.burnin_sweeps),
-        runtime=sampling_minutes(CFG.sampler.burnin_sweeps),
+        runtime=sampling_minutes(0, CFG.sampler.burnin_sweeps),
     conda:
         "../envs/depi.yaml"
     script:
@@ -30,7 +31,7 @@ rule chunk:
     threads: 1
     resources:
         mem_mb=sampling_mem_mb(CFG.run.record_sweeps / CFG.run.chunks),
-        runtime=sampling_minutes(CFG.run.record_sweeps / CFG.run.chunks),
+        runtime=lambda w: sampling_minutes(*chunk_range(int(w.k))),
     conda:
         "../envs/depi.yaml"
     script:
@@ -59,8 +60,11 @@ rule chain_summary:
 rule chain_recording:
     """One rerun recording per chain, merged from its jobs' recordings."""
     input:
-        parts=lambda w: [f"{RESULTS}/chains/chain_{w.chain}/anneal.rrd"]
-        + [f"{RESULTS}/chains/chain_{w.chain}/chunk_{k:04d}.rrd" for k in CHUNKS],
+        parts=lambda w: [
+            concrete(p, w)
+            for p in [f"{RESULTS}/chains/chain_{w.chain}/anneal.rrd"]
+            + [f"{RESULTS}/chains/chain_{w.chain}/chunk_{k:04d}.rrd" for k in CHUNKS]
+        ],
     output:
         recording=f"{RESULTS}/recordings/chain_{{chain}}.rrd",
     log:

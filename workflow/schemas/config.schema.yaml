@@ -12,9 +12,11 @@ properties:
     default: paper
   mode:
     type: string
-    enum: [sampling, landscape]
+    enum: [sampling, landscape, seeds]
     default: sampling
-    description: sample the path integral, or map the action landscape by relaxations (Figure 1)
+    description: >
+      sample the path integral, map the action landscape by relaxations (Figure 1), or
+      sample it for each of an ensemble of twin data sets (seeds)
   compare_with:
     type: [string, "null"]
     description: >
@@ -85,6 +87,17 @@ properties:
       adapt_gain: {type: number, exclusiveMinimum: 0, default: 1.0}
       target_accept: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.4}
       initial_step: {type: number, exclusiveMinimum: 0, default: 0.5}
+      kernel: {enum: [metropolis, hmc], default: metropolis, description: "transition kernel after burn-in (config.yaml: hmc)"}
+      burnin: {enum: [paper, relax], default: paper, description: "paper annealing, or seeding from relaxations (config.yaml: relax)"}
+      relax_starts: {type: integer, minimum: 1, default: 8}
+      relax_ladder: {type: integer, minimum: 1, default: 6, description: Rf-annealing steps of each relaxation}
+      relax_gtol: {type: number, exclusiveMinimum: 0, default: 0.1}
+      hmc_warmup: {type: integer, minimum: 0, default: 1000}
+      hmc_leapfrog: {type: integer, minimum: 1, default: 8}
+      hmc_step: {type: number, exclusiveMinimum: 0, default: 0.2}
+      hmc_jitter: {type: number, minimum: 0, exclusiveMaximum: 1, default: 0.2}
+      hmc_adapt_every: {type: integer, minimum: 1, default: 20}
+      hmc_target_accept: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.8}
   run:
     type: object
     additionalProperties: false
@@ -144,3 +157,12 @@ properties:
       gtol: {type: number, exclusiveMinimum: 0, default: 0.001, description: stop when the gradient norm is below}
       seed: {type: integer, minimum: 0, default: 7}
       action_atol: {type: number, exclusiveMinimum: 0, default: 0.01, description: final actions closer are one minimum}
+  seeds:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: the seed ensemble (mode seeds)
+    properties:
+      count: {type: integer, minimum: 1, maximum: 999, default: 10, description: number of twin data sets}
+      first: {type: integer, minimum: 0, default: 1, description: twin.seed of the first}
+      reached_rmse: {type: number, exclusiveMinimum: 0, default: 0.5, description: a seed is reached below this unobserved RMSE}
