@@ -35,7 +35,8 @@ sampler:
   kernel: hmc
   burnin: relax
   relax_starts: 8
-  relax_ladder: 6
+  relax_ladder: 20
+  relax_transitions: 50
   relax_gtol: 0.1
   hmc_warmup: 1000
   hmc_leapfrog: 8

@@ -7,6 +7,7 @@ seeds:
 sampler:
   relax_starts: 2
   relax_ladder: 4
+  relax_transitions: 10
   hmc_warmup: 100
   thin: 2
   end_stride: 2

@@ -23,6 +23,7 @@ sampler:
   burnin: relax
   relax_starts: 2
   relax_ladder: 4
+  relax_transitions: 10
   hmc_warmup: 200
   hmc_leapfrog: 8
   thin: 2

@@ -3,13 +3,19 @@ and the Gauss-Newton preconditioner (mass matrix) of the HMC kernel.
 
 Seeding (``burnin: relax``): the action landscape has a few minima (the paper's Figure
 1), and a chain annealed by single-site moves can settle in a wrong one. Each chain
-instead relaxes A0 from ``relax_starts`` random paths of its own, each in Rf-annealing
-steps beta = beta0 .. 1 (a path fitting the data loosely first, the dynamics enforced
-gradually; this reaches the lowest minimum from far more starts than relaxing at
-beta = 1 directly), and starts sampling from the lowest minimum found. Only the chain's
-start depends on this; the recorded samples come from the fixed kernel afterwards, so
-the sampler stays exact. Chains seed independently, so chains that disagree still show
-up in R-hat and in their action levels.
+instead makes ``relax_starts`` annealed relaxations from random paths of its own and
+starts sampling from the lowest minimum found. One annealed relaxation climbs a ladder
+of ``relax_ladder`` values beta = beta0 .. 1 of Rf -> beta Rf (a path fitting the data
+loosely first, the dynamics enforced gradually); at each it makes ``relax_transitions``
+HMC transitions at that beta (with that beta's Gauss-Newton preconditioner, its step
+adapted), so the path can still hop between the shallow basins of the tempered action;
+at beta = 1 L-BFGS-B takes it to the minimum. With ``relax_transitions: 0`` each step
+is a deterministic L-BFGS-B relaxation instead; measured on 11 twin data sets, that
+reaches the lowest minimum from far fewer starts on some (README: Sampling).
+
+Only the chain's start depends on this; the recorded samples come from the fixed kernel
+afterwards, so the sampler stays exact. Chains seed independently, so chains that
+disagree still show up in R-hat and in their action levels.
 """
 
 from __future__ import annotations
@@ -26,20 +32,25 @@ log = logging.getLogger("depi")
 
 
 def seed_by_relaxation(problem: Problem, settings, rng: np.random.Generator):
-    """(path, params, actions): the lowest of ``settings.relax_starts`` relaxations, each
-    from a :func:`depi.sampler.random_start` drawn from ``rng``, and every final A0."""
+    """(path, params, actions): the lowest of ``settings.relax_starts`` annealed
+    relaxations, each from a :func:`depi.sampler.random_start` drawn from ``rng`` (which
+    also drives the HMC transitions), and every final A0."""
     from depi.sampler import random_start
 
     betas = np.geomspace(float(settings.beta0), 1.0, int(settings.relax_ladder))
     best, actions = None, []
     for i in range(settings.relax_starts):
         path, params = random_start(problem, rng)
+        step = np.full(1, float(settings.hmc_step))
         for beta in betas:
-            r = relax(problem, path, params, method="lbfgs", gtol=float(settings.relax_gtol), beta=float(beta))
-            path, params = r.path, r.params
+            if settings.relax_transitions > 0:
+                hmc_transitions(problem, beta, path, params, rng, step, settings.relax_transitions, settings)
+            else:
+                r = relax(problem, path, params, method="lbfgs", gtol=float(settings.relax_gtol), beta=float(beta))
+                path, params = r.path, r.params
+        r = relax(problem, path, params, method="lbfgs", gtol=float(settings.relax_gtol))
         actions.append(r.action)
-        log.info("relaxation %d/%d: A0 = %.2f (%d evaluations at the last step)", i + 1, settings.relax_starts,
-                 r.action, r.evaluations)  # fmt: skip
+        log.info("relaxation %d/%d: A0 = %.2f", i + 1, settings.relax_starts, r.action)
         if best is None or r.action < best.action:
             best = r
     log.info("seeded from the lowest of %d relaxations: A0 = %.2f (all: %s)", len(actions), best.action,
@@ -47,16 +58,40 @@ def seed_by_relaxation(problem: Problem, settings, rng: np.random.Generator):
     return best.path, best.params, np.array(actions)
 
 
-def gauss_newton_factor(problem: Problem, path, params, ridge: float = 0.0):
+def hmc_transitions(problem: Problem, beta: float, path, params, rng, step, n: int, settings) -> None:
+    """``n`` HMC transitions at Rf -> beta Rf from (path, params), in place, preconditioned
+    at the start and adapting ``step[0]`` every ``hmc_adapt_every`` (nothing recorded)."""
+    m1, D, K = problem.m + 1, problem.D, problem.K
+    band, border = gauss_newton_factor(problem, path, params, Rf=beta * problem.Rf)
+    e, ei = np.zeros(0), np.zeros(0, np.int64)
+    never = np.iinfo(np.int64).max
+    problem.model.kernels.run_hmc(
+        path, params, step, np.zeros(1, np.int64), band, border,
+        problem.y0, problem.obs.mask, problem.reads, problem.lo, problem.hi,
+        problem.Rm, beta * problem.Rf, 0.5 * problem.dt, problem.kind,
+        settings.hmc_leapfrog, float(settings.hmc_jitter), never, settings.hmc_adapt_every,
+        float(settings.adapt_gain), float(settings.hmc_target_accept), 1, 1, never,
+        rng, 0, int(n),
+        np.zeros(1, np.int64), e, e, e, e,
+        np.zeros((0, m1, D)), np.zeros((0, K)), ei, np.zeros((0, D)), np.zeros((0, K)), ei,
+        ei, e, e, e, np.zeros((0, 3)), np.zeros((0, K)),
+        0, ei, np.zeros((0, m1, D)), np.zeros((0, K)),
+        np.zeros(6, np.int64), np.zeros(4, np.int64),
+    )  # fmt: skip
+
+
+def gauss_newton_factor(problem: Problem, path, params, ridge: float = 0.0, Rf: float | None = None):
     """(band, border): the bordered band Cholesky factor (:mod:`depi.kernels.banded`) of
-    the Gauss-Newton Hessian of A0 at (path, params)."""
+    the Gauss-Newton Hessian of A0 at (path, params), with model weight ``Rf`` (default
+    the problem's)."""
     N, D, K = (problem.m + 1) * problem.D, problem.D, problem.K
     band = np.zeros((N, 2 * D))
     border = np.zeros((N + K, K))
     C = np.zeros((K, K))
     problem.model.kernels.gauss_newton(
         problem.check_path(path), problem.check_params(params), problem.y0, problem.obs.mask, problem.reads,
-        problem.Rm, problem.Rf, 0.5 * problem.dt, problem.kind, float(ridge), band, border, C,
+        problem.Rm, float(problem.Rf if Rf is None else Rf), 0.5 * problem.dt, problem.kind, float(ridge),
+        band, border, C,
     )  # fmt: skip
     try:
         bordered_cholesky(band, border, C)

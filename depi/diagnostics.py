@@ -36,12 +36,15 @@ def convergence(draws: np.ndarray, names: list[str]) -> dict:
     }  # fmt: skip
 
 
-def different_basins(action_means: np.ndarray, action_sds: np.ndarray, z: float = 5.0) -> bool:
-    """True when some two chains' mean actions differ by more than ``z`` times their
-    within-chain spread: they sample different basins."""
-    m = np.asarray(action_means, dtype=float)
-    s = np.asarray(action_sds, dtype=float)
-    if m.size < 2:
-        return False
-    spread = np.sqrt(np.mean(s**2))
-    return bool(m.max() - m.min() > z * max(spread, 1e-12))
+def different_basins(actions, threshold: float = 1.01) -> tuple[bool, float]:
+    """(verdict, R-hat): whether chains sit at different action levels, from the
+    rank-normalised split R-hat of A0 over ``actions : (chain, draw)`` (the action trace
+    while recording). Chains in different basins differ in A0 by far more than its
+    within-chain spread and its Monte Carlo error; R-hat measures exactly that."""
+    import arviz as az
+
+    a = np.asarray(actions, dtype=float)
+    if a.ndim != 2 or a.shape[0] < 2 or a.shape[1] < 4:
+        return False, float("nan")
+    r = float(az.rhat(a))
+    return bool(r > threshold), r

@@ -239,7 +239,7 @@ def forecast(cfg: ExperimentConfig, twin_path: Path, posterior: Path, checkpoint
 def chain_diagnostics(cfg: ExperimentConfig, problem: Problem, chains: list[list[Path]]) -> dict:
     """ESS, R-hat (arviz, on the thinned samples of every chain) and the chains' action
     levels during recording; warnings when R-hat > 1.01 or chains sit in different basins."""
-    draws, action_means, action_sds, seconds = [], [], [], 0.0
+    draws, action_means, action_sds, action_traces, seconds = [], [], [], [], 0.0
     for paths in chains:
         traces = []
         for p in paths:
@@ -250,6 +250,7 @@ def chain_diagnostics(cfg: ExperimentConfig, problem: Problem, chains: list[list
                    for t in traces]  # fmt: skip
         draws.append(np.concatenate(samples))
         recorded = np.concatenate([t.action[t.trace_sweep >= cfg.sampler.burnin_sweeps] for t in traces])
+        action_traces.append(recorded)
         action_means.append(float(recorded.mean()) if recorded.size else np.nan)
         action_sds.append(float(recorded.std()) if recorded.size else np.nan)
     names = [f"x{a:02d}(n={n})" for n in range(problem.m + 1) for a in range(problem.D)]
@@ -272,9 +273,11 @@ def chain_diagnostics(cfg: ExperimentConfig, problem: Problem, chains: list[list
     if diag["rhat_max"] > 1.01:
         out["warnings"].append(f"R-hat {diag['rhat_max']:.3f} > 1.01 at {diag['rhat_max_where']}: "
                                "the chains disagree; do not trust these moments")  # fmt: skip
-    if different_basins(np.array(action_means), np.array(action_sds)):
-        out["warnings"].append(f"chains sit at different action levels {np.round(action_means, 1).tolist()}: "
-                               "they sample different basins")  # fmt: skip
+    na = min(len(a) for a in action_traces)
+    apart, out["rhat_action"] = different_basins(np.stack([a[:na] for a in action_traces]))
+    if apart:
+        out["warnings"].append(f"chains sit at different action levels {np.round(action_means, 1).tolist()} "
+                               f"(R-hat of A0 {out['rhat_action']:.3f}): they sample different basins")  # fmt: skip
     for w in out["warnings"]:
         log.warning("WARNING: %s", w)
     return out

@@ -49,10 +49,11 @@ class SamplerSettings:
         counts as one "sweep" in all counters.
     burnin : {"paper", "relax"}
         ``paper``: Metropolis annealing (``anneal_sweeps``) then ``settle_sweeps``.
-        ``relax``: start from the lowest of ``relax_starts`` relaxations of A0 from
-        random paths, each annealed in Rf over ``relax_ladder`` steps from beta0 to 1
-        (L-BFGS-B to |grad| < ``relax_gtol`` at each), then ``settle_sweeps`` Metropolis
-        sweeps at beta = 1 (kernel metropolis) or nothing (kernel hmc).
+        ``relax``: start from the lowest of ``relax_starts`` annealed relaxations of A0
+        from random paths (:mod:`depi.burnin`: ``relax_ladder`` steps of beta from beta0
+        to 1, ``relax_transitions`` HMC transitions at each, then L-BFGS-B to |grad| <
+        ``relax_gtol``), then ``settle_sweeps`` Metropolis sweeps at beta = 1 (kernel
+        metropolis) or nothing (kernel hmc).
     hmc_warmup : int
         HMC transitions at the end of burn-in, adapting the leapfrog step every
         ``hmc_adapt_every`` towards acceptance ``hmc_target_accept``.
@@ -73,7 +74,8 @@ class SamplerSettings:
     kernel: str = "metropolis"
     burnin: str = "paper"
     relax_starts: int = 8
-    relax_ladder: int = 6
+    relax_ladder: int = 20
+    relax_transitions: int = 50
     relax_gtol: float = 0.1
     hmc_warmup: int = 1000
     hmc_leapfrog: int = 8
@@ -90,6 +92,7 @@ class SamplerSettings:
         for name in ("relax_starts", "relax_ladder", "hmc_leapfrog", "hmc_adapt_every"):
             _check_int(name, getattr(self, name), 1)
         _check_int("hmc_warmup", self.hmc_warmup, 0)
+        _check_int("relax_transitions", self.relax_transitions, 0)
         if not 0.0 < self.hmc_target_accept < 1.0:
             raise ValueError(f"hmc_target_accept: must be in (0, 1), got {self.hmc_target_accept!r}")
         if not 0.0 <= self.hmc_jitter < 1.0:

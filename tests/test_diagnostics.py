@@ -21,5 +21,10 @@ def test_agreeing_and_disagreeing_chains():
 
 
 def test_different_basins():
-    assert not different_basins([950.0, 952.0, 948.0], [20.0, 20.0, 20.0])
-    assert different_basins([950.0, 952.0, 1900.0], [20.0, 20.0, 25.0])
+    rng = np.random.default_rng(1)
+    same = 950.0 + 28.0 * rng.standard_normal((4, 1000))
+    assert not different_basins(same)[0]
+    apart = same.copy()
+    apart[0] += 54.0  # the main experiment's wrong-basin chain: 54 above, spread 28
+    verdict, rhat = different_basins(apart)
+    assert verdict and rhat > 1.1

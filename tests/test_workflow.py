@@ -168,7 +168,8 @@ def test_lint_is_clean():
 RESUME_CONFIG = {
     "experiment": "resume",
     # The default kernel (HMC, relaxation-seeded), small: a chunk takes a few seconds.
-    "sampler": {"relax_starts": 1, "relax_ladder": 3, "hmc_warmup": 200, "thin": 50, "end_stride": 50},
+    "sampler": {"relax_starts": 1, "relax_ladder": 3, "relax_transitions": 10, "hmc_warmup": 200, "thin": 50,
+                "end_stride": 50},
     "run": {"record_sweeps": 12_000, "chunks": 3, "chains": 2},
     "twin": {"m_pred": 10},
 }
@@ -222,7 +223,8 @@ def test_sigkill_mid_chunk_then_resume_is_bit_identical(tmp_path):
 
 def test_changed_config_refuses_to_continue_old_chain(tmp_path):
     cfg = tmp_path / "a.yaml"
-    small = {"experiment": "change", "sampler": {"relax_starts": 1, "relax_ladder": 2, "hmc_warmup": 100},
+    small = {"experiment": "change", "sampler": {"relax_starts": 1, "relax_ladder": 2, "relax_transitions": 10,
+                                         "hmc_warmup": 100},
              "run": {"record_sweeps": 400, "chunks": 2, "chains": 1}, "twin": {"m_pred": 4}}  # fmt: skip
     cfg.write_text(yaml.safe_dump(small))
     snakemake(tmp_path, "--cores", "2", "--configfile", str(cfg), "--until", "anneal")

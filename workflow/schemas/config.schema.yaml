@@ -90,7 +90,8 @@ properties:
       kernel: {enum: [metropolis, hmc], default: metropolis, description: "transition kernel after burn-in (config.yaml: hmc)"}
       burnin: {enum: [paper, relax], default: paper, description: "paper annealing, or seeding from relaxations (config.yaml: relax)"}
       relax_starts: {type: integer, minimum: 1, default: 8}
-      relax_ladder: {type: integer, minimum: 1, default: 6, description: Rf-annealing steps of each relaxation}
+      relax_ladder: {type: integer, minimum: 1, default: 20, description: Rf-annealing steps of each relaxation}
+      relax_transitions: {type: integer, minimum: 0, default: 50, description: "HMC transitions at each step (0: L-BFGS-B at each)"}
       relax_gtol: {type: number, exclusiveMinimum: 0, default: 0.1}
       hmc_warmup: {type: integer, minimum: 0, default: 1000}
       hmc_leapfrog: {type: integer, minimum: 1, default: 8}
