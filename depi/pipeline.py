@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from depi import recording, storage
+from depi import recording, storage, tables
 from depi.config import ExperimentConfig, from_dict
 from depi.diagnostics import convergence, different_basins
 from depi.forecast import forecast as run_forecast
@@ -283,9 +283,9 @@ def chain_diagnostics(cfg: ExperimentConfig, problem: Problem, chains: list[list
     return out
 
 
-def diagnostics_table(summary: dict) -> str:
-    """The convergence diagnostics as a tab-separated table (for the report): the worst
-    ESS and R-hat and where, then one row per chain."""
+def diagnostics_table(summary: dict) -> list[tuple[str, ...]]:
+    """The convergence diagnostics as table rows: the worst ESS and R-hat and where,
+    warnings, then one row per chain."""
     rows = [("quantity", "value", "where")]
     for key, where in (("ess_min", "ess_min_where"), ("ess_tail_min", "ess_tail_min_where"),
                        ("rhat_max", "rhat_max_where"), ("ess_f", None), ("rhat_f", None),
@@ -303,7 +303,7 @@ def diagnostics_table(summary: dict) -> str:
         level = f"{levels[c]:.1f} ({sds[c]:.1f})" if c < len(levels) else ""
         rows.append((str(c), level, " / ".join(f"{acc.get(k, float('nan')):.2f}"
                                               for k in ("observed", "unobserved", "parameters"))))  # fmt: skip
-    return "\n".join("\t".join(r) for r in rows) + "\n"
+    return rows
 
 
 def summarize(cfg: ExperimentConfig, twin_path: Path, posterior: Path, forecast_path: Path | None,
@@ -311,7 +311,7 @@ def summarize(cfg: ExperimentConfig, twin_path: Path, posterior: Path, forecast_
               checkpoints: list[list[Path]] | None = None, diagnostics_out: Path | None = None) -> None:  # fmt: skip
     """``moments.zarr`` over both windows and ``summary.json`` (with convergence
     diagnostics when the chains' checkpoints are given; their table in
-    ``diagnostics_out``)."""
+    ``diagnostics_out`` (.tsv) and beside it as .html)."""
     data = storage.load_twin(twin_path)
     problem = make_problem(cfg, data)
     m1, D = problem.m + 1, problem.D
@@ -369,7 +369,9 @@ def summarize(cfg: ExperimentConfig, twin_path: Path, posterior: Path, forecast_
     })  # fmt: skip
     summary_out.write_text(json.dumps(summary, indent=2) + "\n")
     if diagnostics_out is not None:
-        diagnostics_out.write_text(diagnostics_table(summary))
+        rows = diagnostics_table(summary)
+        diagnostics_out.write_text(tables.tsv(rows))
+        diagnostics_out.with_suffix(".html").write_text(tables.html_page(rows, f"{cfg.experiment}: convergence"))
     log.info("summary: %s", {k: v for k, v in summary.items() if k != "per_chain"})
 
 
@@ -470,7 +472,7 @@ SEED_COLUMNS = ("seed", "reached", "action_level", "f_mean", "f_sd", "rmse_obser
 
 def seeds_summary(cfg: ExperimentConfig, summaries: list[Path], out: Path, table: Path) -> None:
     """``seeds.json`` (``reached``, ``total``, ``seeds``: one record per twin data set) and
-    the same as a tab-separated table for the report."""
+    the same as a table: ``table`` (.tsv) and beside it as .html (for the report)."""
     records = []
     for p in summaries:
         s = json.loads(Path(p).read_text())
@@ -485,6 +487,8 @@ def seeds_summary(cfg: ExperimentConfig, summaries: list[Path], out: Path, table
             "warning_text": s.get("warnings", []),
         })  # fmt: skip
     records.sort(key=lambda r: r["seed"])
+    started = min(storage.load_twin_attrs(Path(p).parent / "twin.zarr")["started"] for p in summaries)
+    wall = time.time() - started
     result = {
         "experiment": cfg.experiment,
         "reached": sum(r["reached"] for r in records),
@@ -493,6 +497,8 @@ def seeds_summary(cfg: ExperimentConfig, summaries: list[Path], out: Path, table
         "kernel": cfg.sampler.kernel,
         "burnin": cfg.sampler.burnin,
         "cpu_seconds_per_seed": float(np.mean([r["cpu_seconds"] for r in records])),
+        "wall_seconds": float(wall),  # from the first twin data set to now, all seeds
+        "wall_seconds_per_seed": float(wall / len(records)),
         "seeds": records,
     }
     out.write_text(json.dumps(result, indent=2) + "\n")
@@ -500,8 +506,10 @@ def seeds_summary(cfg: ExperimentConfig, summaries: list[Path], out: Path, table
     def cell(v):
         return f"{v:.4g}" if isinstance(v, float) else str(v)
 
-    lines = ["\t".join(SEED_COLUMNS)] + ["\t".join(cell(r[c]) for c in SEED_COLUMNS) for r in records]
-    table.write_text("\n".join(lines) + "\n")
+    rows = [SEED_COLUMNS] + [tuple(cell(r[c]) for c in SEED_COLUMNS) for r in records]
+    table.write_text(tables.tsv(rows))
+    title = f"{cfg.experiment}: reached {result['reached']} of {result['total']} ({cfg.sampler.kernel}, burnin {cfg.sampler.burnin})"
+    table.with_suffix(".html").write_text(tables.html_page(rows, title))
     log.info("seeds: reached %d of %d (unobserved RMSE < %g)", result["reached"], result["total"],
              cfg.seeds.reached_rmse)  # fmt: skip
 

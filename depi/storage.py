@@ -218,6 +218,10 @@ def load_checkpoint(path) -> tuple[ChainState, Trace, dict]:
     """(state, trace, attributes) of a complete checkpoint."""
     g = open_complete(path, "checkpoint")
     attrs = g.attrs.asdict()
+    missing = [name for name in _STATE_ARRAYS if name not in g]
+    if missing:
+        raise ValueError(f"{path}: no {missing[0]!r} array: written by an older depi; delete it (or the "
+                         "experiment's results) or use a new experiment name")  # fmt: skip
     moments = Moments(int(attrs["moments_count"]), *(g[f"moments_{n}"][...] for n in _MOMENT_ARRAYS))
     state = ChainState(
         **{name: g[name][...] for name in _STATE_ARRAYS},

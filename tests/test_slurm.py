@@ -81,7 +81,7 @@ def test_cancelled_chunk_is_retried_and_chains_fan_out(cluster, tmp_path):
     job is scancelled while it runs; the workflow resubmits it and the results equal the
     local run's."""
     cfg = yaml.safe_load((ROOT / "config/test.yaml").read_text())
-    cfg["run"].update({"chains": 8, "record_sweeps": 40_000, "chunks": 2})
+    cfg["run"].update({"chains": 8, "record_sweeps": 6_000, "chunks": 2})  # HMC transitions: ~3 s a chunk
     cfg["experiment"] = "fanout"
     cfg["recording"]["enabled"] = False  # fewer jobs: this test is about scheduling
     config = tmp_path / "fanout.yaml"

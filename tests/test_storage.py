@@ -52,3 +52,16 @@ def test_replacing_an_existing_checkpoint(tmp_path):
     loaded, trace, attrs = storage.load_checkpoint(target)
     assert loaded.sweep == 23 and attrs["settings"]["anneal_sweeps"] == 5
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ck.zarr"]
+
+
+def test_checkpoint_of_an_older_layout_is_refused_by_name(tmp_path):
+    import shutil
+
+    problem = random_problem("lorenz96", 5, 4, 0)
+    cfg = SamplerSettings(anneal_sweeps=5, settle_sweeps=5)
+    state = init_state(problem, cfg, 0)
+    target = tmp_path / "ck.zarr"
+    storage.save_checkpoint(target, state, sample(problem, cfg, state, 3), cfg)
+    shutil.rmtree(target / "precond_band")  # as written before the HMC kernel existed
+    with pytest.raises(ValueError, match="'precond_band' array: written by an older depi"):
+        storage.load_checkpoint(target)

@@ -75,6 +75,14 @@ def test_D_too_small():
         (dict(thin=0), r"thin: .*0"),
         (dict(target_accept=1.0), r"target_accept: .*1\.0"),
         (dict(initial_step=-0.1), r"initial_step: .*-0\.1"),
+        (dict(kernel="nuts"), r"kernel: .*'nuts'"),
+        (dict(burnin="long"), r"burnin: .*'long'"),
+        (dict(relax_starts=0), r"relax_starts: .*0"),
+        (dict(relax_transitions=-1), r"relax_transitions: .*-1"),
+        (dict(hmc_leapfrog=0), r"hmc_leapfrog: .*0"),
+        (dict(hmc_step=0.0), r"hmc_step: .*0\.0"),
+        (dict(hmc_jitter=1.0), r"hmc_jitter: .*1\.0"),
+        (dict(hmc_target_accept=0.0), r"hmc_target_accept: .*0\.0"),
     ],
 )
 def test_bad_settings(kwargs, match):

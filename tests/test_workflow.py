@@ -157,6 +157,7 @@ def test_report(test_run):
     snakemake(root.parent.parent, "--configfile", str(ROOT / "config/test.yaml"), "--report", str(report))
     text = report.read_text(errors="replace")
     assert report.stat().st_size > 100_000 and "x19.png" in text and "summary.json" in text
+    assert "diagnostics.html" in text
 
 
 def test_lint_is_clean():
@@ -307,3 +308,7 @@ def test_seed_ensemble(tmp_path):
     assert not np.allclose(truths[0], truths[1])
     rows = (root / "seeds.tsv").read_text().splitlines()
     assert rows[0].split("\t")[:2] == ["seed", "reached"] and len(rows) == 1 + cfg.seeds.count
+    assert (root / "seeds.html").read_text().count("<tr>") == 1 + cfg.seeds.count
+    report = tmp_path / "report.html"
+    snakemake(tmp_path, "--configfile", str(ROOT / "config/test-seeds.yaml"), "--report", str(report))
+    assert "seeds.html" in report.read_text(errors="replace")

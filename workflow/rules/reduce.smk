@@ -56,8 +56,9 @@ rule summarize:
             caption="../report/summary.rst",
             category="Summary",
         ),
-        diagnostics=report(
-            f"{RESULTS}/diagnostics.tsv",
+        diagnostics=f"{RESULTS}/diagnostics.tsv",
+        diagnostics_html=report(
+            f"{RESULTS}/diagnostics.html",
             caption="../report/diagnostics.rst",
             category="Summary",
         ),
@@ -80,7 +81,8 @@ rule seeds:
         summaries=[f"{EXPERIMENT}/seed_{s}/summary.json" for s in SEEDS],
     output:
         seeds=f"{EXPERIMENT}/seeds.json",
-        table=report(f"{EXPERIMENT}/seeds.tsv", caption="../report/seeds.rst", category="Seeds"),
+        table=f"{EXPERIMENT}/seeds.tsv",
+        table_html=report(f"{EXPERIMENT}/seeds.html", caption="../report/seeds.rst", category="Seeds"),
     log:
         f"{EXPERIMENT}/logs/seeds.log",
     threads: 1

@@ -1,0 +1,100 @@
+"""The HMC kernel's pieces against independent answers: the bordered band Cholesky factor
+and its solves against dense NumPy, the Gauss-Newton Hessian against finite differences
+of the exact gradient (exact for the linear model, close at a minimum for Lorenz96)."""
+
+import numpy as np
+import pytest
+from conftest import random_problem
+
+from depi.burnin import gauss_newton_factor
+from depi.kernels import banded
+from depi.landscape import relax
+
+
+def dense_from_factor(band, border):
+    N, w1 = band.shape
+    K = border.shape[1]
+    L = np.zeros((N + K, N + K))
+    for i in range(N):
+        for j in range(min(w1 - 1, i) + 1):
+            L[i, i - j] = band[i, j]
+    L[N:, :N] = border[:N].T
+    L[N:, N:] = border[N:]
+    return L
+
+
+@pytest.mark.parametrize("N, w, K", [(50, 7, 2), (30, 1, 1), (20, 19, 3)])
+def test_bordered_band_cholesky_matches_dense(N, w, K):
+    rng = np.random.default_rng(N + w + K)
+    A = np.zeros((N + K, N + K))
+    for i in range(N):
+        for j in range(max(0, i - w), i + 1):
+            A[i, j] = A[j, i] = rng.normal()
+    A[:N, :N] += (2 * w + 5) * np.eye(N)
+    A[N:, :N] = 0.2 * rng.normal(size=(K, N))
+    A[:N, N:] = A[N:, :N].T
+    A[N:, N:] = N * np.eye(K)
+    band = np.array([[A[i, i - j] if j <= i else 0.0 for j in range(w + 1)] for i in range(N)])
+    border = np.zeros((N + K, K))
+    border[:N] = A[:N, N:]
+    banded.bordered_cholesky(band, border, A[N:, N:].copy())
+    L = np.linalg.cholesky(A)
+    np.testing.assert_allclose(dense_from_factor(band, border), L, atol=1e-12)
+    v = rng.normal(size=N + K)
+    lower, upper = v.copy(), v.copy()
+    banded.solve_lower(band, border, lower)
+    banded.solve_upper(band, border, upper)
+    np.testing.assert_allclose(lower, np.linalg.solve(L, v), atol=1e-12)
+    np.testing.assert_allclose(upper, np.linalg.solve(L.T, v), atol=1e-12)
+
+
+def test_not_positive_definite_is_an_error():
+    band = np.array([[1.0, 0.0], [1.0, 2.0]])  # band[i, j] = A[i, i - j]: A = [[1, 2], [2, 1]], indefinite
+    with pytest.raises(ValueError, match="not positive definite"):
+        banded.band_cholesky(band)
+
+
+def fd_hessian(problem, path, params, h=1e-5):
+    """Central differences of depi's exact gradient (itself checked against finite
+    differences of A0 in test_action.py)."""
+    z0 = np.concatenate([path.ravel(), params])
+    n = path.size
+
+    def grad(z):
+        _, gp, gk = problem.gradient(z[:n].reshape(path.shape), z[n:])
+        return np.concatenate([gp.ravel(), gk])
+
+    H = np.empty((z0.size, z0.size))
+    for i in range(z0.size):
+        e = np.zeros_like(z0)
+        e[i] = h
+        H[:, i] = (grad(z0 + e) - grad(z0 - e)) / (2 * h)
+    return 0.5 * (H + H.T)
+
+
+def gauss_newton_dense(problem, path, params):
+    band, border = gauss_newton_factor(problem, path, params)
+    L = dense_from_factor(band, border)
+    return L @ L.T
+
+
+def test_gauss_newton_is_the_hessian_of_a_linear_model():
+    problem = random_problem("linear", 4, 6, 3, Rm=4.0, Rf=9.0)
+    rng = np.random.default_rng(0)
+    path, params = rng.normal(size=(7, 4)), np.array([0.3])
+    H = fd_hessian(problem, path, params)
+    np.testing.assert_allclose(gauss_newton_dense(problem, path, params), H, rtol=1e-6, atol=1e-6 * np.abs(H).max())
+
+
+def test_gauss_newton_is_close_to_the_hessian_at_a_lorenz96_minimum():
+    """At a minimum the residuals g are small, and the neglected second-order term with them."""
+    problem = random_problem("lorenz96", 6, 10, 4)
+    rng = np.random.default_rng(1)
+    r = relax(problem, rng.normal(0, 3, size=(11, 6)), np.array([8.0]), method="lbfgs", gtol=1e-6)
+    H = fd_hessian(problem, r.path, r.params)
+    G = gauss_newton_dense(problem, r.path, r.params)
+    assert np.linalg.norm(G - H) / np.linalg.norm(H) < 0.02
+    # Away from a minimum (large residuals) the two differ: the comparison has teeth.
+    far = r.path + rng.normal(0, 1.0, size=r.path.shape)
+    Hf = fd_hessian(problem, far, r.params)
+    assert np.linalg.norm(gauss_newton_dense(problem, far, r.params) - Hf) / np.linalg.norm(Hf) > 0.02
