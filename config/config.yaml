@@ -7,7 +7,7 @@
 # in the forecast; x_19 (unobserved) tracks the truth in both windows.
 #
 # The posterior is the paper's; the way of sampling it is depi's default, chosen by
-# measurement (README: Sampling): each chain starts from the lowest of 8 relaxations of
+# measurement (README: Sampling): each chain starts from the lowest of 16 relaxations of
 # A0 (burnin: relax, which finds the right basin where annealed single-site Metropolis
 # can settle in a wrong one) and samples with HMC preconditioned by the Gauss-Newton
 # Hessian (kernel: hmc), whose transitions count as "sweeps" below. The paper's own
@@ -34,7 +34,7 @@ action:
 sampler:
   kernel: hmc
   burnin: relax
-  relax_starts: 8
+  relax_starts: 16
   relax_ladder: 20
   relax_transitions: 50
   relax_gtol: 0.1

@@ -21,24 +21,26 @@ action:
   Rf: 100.0
   measurement: gaussian
 sampler:
-  kernel: hmc
-  burnin: relax
-  relax_starts: 2
-  relax_ladder: 4
-  relax_transitions: 10
-  hmc_warmup: 200
-  hmc_leapfrog: 8
-  thin: 2
-  end_stride: 2
-  trace_stride: 10
+  kernel: metropolis
+  burnin: paper
+  beta0: 0.01
+  anneal_sweeps: 4000
+  settle_sweeps: 1000
+  thin: 20
+  end_stride: 20
+  trace_stride: 100
+  adapt_every: 100
+  adapt_gain: 1.0
+  target_accept: 0.4
+  initial_step: 0.5
 recording:
   enabled: true
-  path_every: 5
-  moments_every: 100
+  path_every: 100
+  moments_every: 1000
 figures:
   components: [0, 19]
 run:
-  record_sweeps: 800
+  record_sweeps: 6000
   chunks: 4
   chains: 2
   seed: 1
