@@ -16,8 +16,8 @@ time) for all values. The script exits with status 1 when they do not.
     python benchmarks/bench_ess.py [--scale 1.0] [--no-nuts]
 
 Needs NumPyro for the NUTS row (``pip install -e '.[bench]'``). The last line is one JSON
-object: each sampler -> {"ess_per_s_f", "ess_per_s_worst", ...}, "default" for the
-kernel config/config.yaml uses, and "agreement".
+object: each sampler -> {"ess_per_s_f", "ess_per_s_worst", ...}, and "default" for the
+kernel config/config.yaml uses; the agreement is the line before it.
 """
 
 from __future__ import annotations
@@ -134,12 +134,13 @@ def main(argv=None):
     agree = bool(np.abs(z_mean).max() < args.z and np.abs(z_rms).max() < args.z)
     # Power: the same comparison would have failed had HMC's spread been 5 % wider.
     z_wide = (1.05 * s_hmc["rms"] - s_met["rms"]) / np.hypot(s_hmc["mcse_sd"], s_met["mcse_sd"])
-    results["agreement"] = {"max_abs_z_mean": float(np.abs(z_mean).max()), "max_abs_z_rms": float(np.abs(z_rms).max()),
+    agreement = {"max_abs_z_mean": float(np.abs(z_mean).max()), "max_abs_z_rms": float(np.abs(z_rms).max()),
                             "z_limit": args.z, "values": int(z_mean.size), "agree": agree,
                             "max_abs_z_rms_if_5pct_wider": float(np.abs(z_wide).max()),
                             "f_metropolis": [float(s_met["mean"][-1]), float(s_met["rms"][-1])],
                             "f_hmc": [float(s_hmc["mean"][-1]), float(s_hmc["rms"][-1])]}  # fmt: skip
-    print(json.dumps(results))
+    print("agreement", json.dumps(agreement))
+    print(json.dumps(results))  # the last line: sampler -> figures, nothing else
     return 0 if agree else 1
 
 
