@@ -7,12 +7,92 @@ paper's main experiment (``config/config.yaml`` writes them all out).
 from __future__ import annotations
 
 import dataclasses
+import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
 
+from depi.kernels.common import MEASUREMENTS
+from depi.models import get_model
+from depi.models.base import Model
+from depi.problem import finite_number, integer, is_number
 from depi.sampler import SamplerSettings
+
+# Experiment names become directories under results/: letters, digits, '_', '-' and
+# inner dots (no '.', '..', leading or trailing dot, '/' or '\\').
+SAFE_NAME = re.compile(r"[A-Za-z0-9_-]+(\.[A-Za-z0-9_-]+)*")
+
+# Snakemake wildcards in file names fix these ranges (workflow/rules/common.smk).
+MAX_CHAINS = 100  # chain_CC
+MAX_CHUNKS = 10_000  # chunk_KKKK
+MAX_COMPONENT = 99  # figures/xAA.png
+MAX_BATCHES = 999  # landscape/..._bBBB.json
+MAX_SEED = 999  # seed_SSS
+
+
+def _safe_name(key: str, value) -> str:
+    if not isinstance(value, str) or not SAFE_NAME.fullmatch(value):
+        raise ValueError(f"{key}: {value!r} is not a safe name: use letters, digits, '_', '-' and inner dots")
+    return value
+
+
+def _positive(key: str, value) -> float:
+    v = finite_number(key, value, "a positive finite number")
+    if v <= 0:
+        raise ValueError(f"{key}: must be a positive finite number, got {value!r}")
+    return v
+
+
+def _nonnegative(key: str, value) -> float:
+    v = finite_number(key, value, "a finite number >= 0")
+    if v < 0:
+        raise ValueError(f"{key}: must be a finite number >= 0, got {value!r}")
+    return v
+
+
+def _int(key: str, value, minimum: int, maximum: int | None = None, why: str = "") -> int:
+    """An integer (not a float, not a boolean) within [minimum, maximum]."""
+    if not isinstance(value, int) or isinstance(value, bool):
+        raise ValueError(f"{key}: must be an integer, got {value!r}")
+    try:
+        return integer(key, value, minimum, maximum)
+    except ValueError as exc:
+        raise ValueError(f"{exc}{why}") from None
+
+
+def _components(key: str, value, allow_empty: bool = False) -> tuple[int, ...]:
+    """A list of distinct component indices (integers >= 0)."""
+    if isinstance(value, (str, bytes, dict)) or not hasattr(value, "__iter__"):
+        raise ValueError(f"{key}: must be a list of component indices, got {value!r}")
+    value = tuple(value)
+    if not value and not allow_empty:
+        raise ValueError(f"{key}: no components (need at least one)")
+    for c in value:
+        if not isinstance(c, int) or isinstance(c, bool) or c < 0:
+            raise ValueError(f"{key}: {c!r} is not a component index (an integer >= 0)")
+    dup = sorted({c for c in value if value.count(c) > 1})
+    if dup:
+        raise ValueError(f"{key}: component {dup[0]} is listed twice")
+    return value
+
+
+def _in_state(key: str, components, D: int) -> None:
+    for c in components:
+        if c >= D:
+            raise ValueError(f"{key}: component {c} is outside 0..{D - 1} (model.D = {D})")
+
+
+def _model(name) -> Model:
+    if not isinstance(name, str):
+        raise ValueError(f"name: must be a string, got {name!r}")
+    try:
+        return get_model(name)
+    except ValueError:
+        from depi.models.base import _REGISTRY
+
+        raise ValueError(f"name: unknown model {name!r} (known: {', '.join(sorted(_REGISTRY))})") from None
 
 
 @dataclass(frozen=True)
@@ -20,6 +100,33 @@ class ModelConfig:
     name: str = "lorenz96"
     D: int = 20
     bounds: dict[str, tuple[float, float]] | None = None  # per parameter name
+
+    def __post_init__(self):
+        model = _model(self.name)
+        if not isinstance(self.D, int) or isinstance(self.D, bool):
+            raise ValueError(f"D: must be an integer, got {self.D!r}")
+        model.check_D(self.D)  # "D: lorenz96 needs D >= 4, got 3"
+        if self.bounds is None:
+            return
+        if not isinstance(self.bounds, dict):
+            raise ValueError(f"bounds: must be a mapping of parameter names to [low, high], "
+                             f"got {self.bounds!r}")  # fmt: skip
+        for name, pair in self.bounds.items():
+            if name not in model.param_names:
+                raise ValueError(f"bounds.{name}: {model.name} has no such parameter "
+                                 f"(parameters: {', '.join(model.param_names)})")  # fmt: skip
+            if not isinstance(pair, (list, tuple)) or len(pair) != 2:
+                raise ValueError(f"bounds.{name}: must be [low, high], got {pair!r}")
+            finite = all(is_number(v) and math.isfinite(v) for v in pair)
+            if not (finite and pair[0] < pair[1]):
+                raise ValueError(f"bounds.{name}: need finite numbers low < high, got {list(pair)!r}")
+
+    @property
+    def param_bounds(self) -> dict[str, tuple[float, float]]:
+        """Each parameter's prior support: ``bounds`` where given, else the model's default."""
+        model = get_model(self.name)
+        given = self.bounds or {}
+        return {n: tuple(map(float, given.get(n, b))) for n, b in zip(model.param_names, model.param_bounds)}
 
 
 @dataclass(frozen=True)
@@ -35,12 +142,36 @@ class TwinConfig:
     obs_until: int | None = None  # last n with observations (default: m)
     seed: int = 2026
 
+    def __post_init__(self):
+        if not isinstance(self.params, dict):
+            raise ValueError(f"params: must be a mapping of parameter names to true values, "
+                             f"got {self.params!r}")  # fmt: skip
+        for name, value in self.params.items():
+            finite_number(f"params.{name}", value)
+        _positive("dt", self.dt)
+        _int("m", self.m, 1)
+        _int("m_pred", self.m_pred, 0)
+        _int("spinup_steps", self.spinup_steps, 0)
+        _nonnegative("sigma", self.sigma)
+        object.__setattr__(self, "observed", _components("observed", self.observed))
+        _int("obs_stride", self.obs_stride, 1)
+        until = self.obs_until
+        if until is not None and (isinstance(until, bool) or not isinstance(until, int) or not 0 <= until <= self.m):
+            raise ValueError(f"obs_until: must be an integer in [0, twin.m = {self.m}], got {until!r}")
+        _int("seed", self.seed, 0)
+
 
 @dataclass(frozen=True)
 class ActionConfig:
     Rm: float = 8.0
     Rf: float = 100.0
     measurement: str = "gaussian"
+
+    def __post_init__(self):
+        _positive("Rm", self.Rm)
+        _positive("Rf", self.Rf)
+        if not isinstance(self.measurement, str) or self.measurement not in MEASUREMENTS:
+            raise ValueError(f"measurement: must be one of {sorted(MEASUREMENTS)}, got {self.measurement!r}")
 
 
 @dataclass(frozen=True)
@@ -50,10 +181,34 @@ class RunConfig:
     chains: int = 4
     seed: int = 1
 
+    def __post_init__(self):
+        _int("record_sweeps", self.record_sweeps, 1)
+        _int("chunks", self.chunks, 1, MAX_CHUNKS, " (chunk files are numbered with four digits)")
+        _int("chains", self.chains, 1, MAX_CHAINS, " (chain directories are numbered with two digits)")
+        _int("seed", self.seed, 0)
+        if self.chunks > self.record_sweeps:
+            raise ValueError(f"chunks: {self.chunks} chunks of {self.record_sweeps} recorded sweeps would "
+                             "leave chunks without a sweep (need chunks <= record_sweeps)")  # fmt: skip
+
 
 @dataclass(frozen=True)
 class FiguresConfig:
     components: tuple[int, ...] | str = (0, 19)  # or "all"
+
+    def __post_init__(self):
+        comps = self.components
+        if comps == "all":
+            return
+        if isinstance(comps, (str, bytes, dict)) or not hasattr(comps, "__iter__"):
+            raise ValueError(f"components: must be 'all' or a list of component indices, got {comps!r}")
+        for c in comps:
+            if not isinstance(c, int) or isinstance(c, bool) or not 0 <= c <= MAX_COMPONENT:
+                raise ValueError(f"components: {c!r} is not a component index (an integer in "
+                                 f"[0, {MAX_COMPONENT}]: figure files are named with two digits)")  # fmt: skip
+
+    def resolve(self, D: int) -> list[int]:
+        """The components to plot for state dimension D."""
+        return list(range(D)) if self.components == "all" else list(self.components)
 
 
 @dataclass(frozen=True)
@@ -89,10 +244,46 @@ class LandscapeConfig:
     action_atol: float = 0.01  # final actions closer than this are one minimum
 
     def __post_init__(self):
-        if self.method not in ("flow", "lbfgs"):
-            raise ValueError(f"method: must be 'flow' or 'lbfgs', got {self.method!r}")
-        if not (isinstance(self.starts, int) and isinstance(self.batches, int) and 1 <= self.batches <= self.starts):
+        if not isinstance(self.observed_sets, dict):
+            raise ValueError(f"observed_sets: must be a mapping from L to observed components, got "
+                             f"{self.observed_sets!r}")  # fmt: skip
+        sets = {}
+        for key, comps in self.observed_sets.items():
+            # L as an integer key (YAML 6:) means the same as "6".
+            name = str(key) if isinstance(key, int) and not isinstance(key, bool) else key
+            if not isinstance(name, str) or not re.fullmatch(r"[1-9][0-9]*", name):
+                raise ValueError(f"observed_sets.{key}: the key must be L, the set's size, as a plain integer "
+                                 f"such as '6', got {key!r}")  # fmt: skip
+            if name in sets:
+                raise ValueError(f"observed_sets.{name}: given twice (as {name!r} and {key!r})")
+            comps = _components(f"observed_sets.{name}", comps)
+            if len(comps) != int(name):
+                raise ValueError(f"observed_sets.{name}: has {len(comps)} components, not {name}")
+            sets[name] = comps
+        object.__setattr__(self, "observed_sets", sets)
+        _positive("Rm", self.Rm)
+        if isinstance(self.Rf, (str, bytes, dict)) or not hasattr(self.Rf, "__iter__") or not tuple(self.Rf):
+            raise ValueError(f"Rf: must be a non-empty list of positive numbers, got {self.Rf!r}")
+        seen = {}
+        for i, rf in enumerate(self.Rf):
+            v = _positive(f"Rf[{i}]", rf)
+            # Batch files are named L{L}_Rf{Rf:g}_b{b}.json and the job reads Rf back from the name.
+            tag = f"{v:g}"
+            if not re.fullmatch(r"[0-9.]+", tag) or float(tag) != v:
+                raise ValueError(f"Rf[{i}]: {rf!r} does not survive the batch file names (it would be written "
+                                 f"as {tag!r}): use at most 6 significant digits and no exponent")  # fmt: skip
+            if tag in seen:
+                raise ValueError(f"Rf[{i}]: {rf!r} is listed twice (also Rf[{seen[tag]}])")
+            seen[tag] = i
+        _int("starts", self.starts, 1)
+        _int("batches", self.batches, 1, MAX_BATCHES, " (batch files are numbered with three digits)")
+        if not self.batches <= self.starts:
             raise ValueError(f"batches: need 1 <= batches <= starts, got {self.batches} and {self.starts}")
+        if not isinstance(self.method, str) or self.method not in ("flow", "lbfgs"):
+            raise ValueError(f"method: must be 'flow' or 'lbfgs', got {self.method!r}")
+        _positive("gtol", self.gtol)
+        _int("seed", self.seed, 0)
+        _positive("action_atol", self.action_atol)
 
 
 @dataclass(frozen=True)
@@ -109,8 +300,12 @@ class SeedsConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < (1 if name == "count" else 0):
                 raise ValueError(f"{name}: must be an integer >= {1 if name == 'count' else 0}, got {v!r}")
-        if not self.reached_rmse > 0:
+        if not (is_number(self.reached_rmse) and math.isfinite(self.reached_rmse) and self.reached_rmse > 0):
             raise ValueError(f"reached_rmse: must be positive, got {self.reached_rmse!r}")
+        last = self.first + self.count - 1
+        if last > MAX_SEED:
+            raise ValueError(f"count: seeds first .. first + count - 1 = {self.first} .. {last} must stay <= "
+                             f"{MAX_SEED} (seed directories are numbered with three digits)")  # fmt: skip
 
     @property
     def ids(self) -> list[int]:
@@ -133,10 +328,51 @@ class ExperimentConfig:
     seeds: SeedsConfig = field(default_factory=SeedsConfig)
 
     def __post_init__(self):
-        if self.mode not in MODES:
+        _safe_name("experiment", self.experiment)
+        if self.compare_with is not None:
+            _safe_name("compare_with", self.compare_with)
+        if not isinstance(self.mode, str) or self.mode not in MODES:
             raise ValueError(f"mode: must be one of {list(MODES)}, got {self.mode!r}")
-        if self.run.chunks < 1 or self.run.chains < 1 or self.run.record_sweeps < 1:
-            raise ValueError(f"run: chunks, chains and record_sweeps must be >= 1, got {self.run}")
+        self._check_across_sections()
+
+    def _check_across_sections(self) -> None:
+        """What no single section can check: everything the pipeline would otherwise
+        find only when a job runs."""
+        model = get_model(self.model.name)
+        D = self.model.D
+        t = self.twin
+        _in_state("twin.observed", t.observed, D)
+        names = model.param_names
+        for name in names:
+            if name not in t.params:
+                raise ValueError(f"twin.params.{name}: missing true value ({model.name} has parameters "
+                                 f"{', '.join(names)})")  # fmt: skip
+        for name in t.params:
+            if name not in names:
+                raise ValueError(f"twin.params.{name}: {model.name} has no such parameter (parameters: "
+                                 f"{', '.join(names)})")  # fmt: skip
+        for name, (lo, hi) in self.model.param_bounds.items():
+            if not lo <= t.params[name] <= hi:
+                where = "model.bounds" if name in (self.model.bounds or {}) else f"{model.name}'s defaults"
+                raise ValueError(f"twin.params.{name}: true value {t.params[name]!r} is outside its bounds "
+                                 f"[{lo}, {hi}] ({where})")  # fmt: skip
+        if self.mode == "sampling":  # the figures are drawn in sampling mode only
+            comps = self.figures.resolve(D)
+            _in_state("figures.components", comps, D)
+            if comps and max(comps) > MAX_COMPONENT:
+                raise ValueError(f"figures.components: 'all' with model.D = {D} gives components past "
+                                 f"{MAX_COMPONENT} (figure files are named with two digits): "
+                                 "list them")  # fmt: skip
+        if self.mode == "landscape":
+            sets = self.landscape.observed_sets
+            if not sets:
+                raise ValueError("landscape.observed_sets: no observed sets (mode landscape needs one)")
+            for L, comps in sets.items():
+                _in_state(f"landscape.observed_sets.{L}", comps, D)
+                missing = [c for c in comps if c not in t.observed]
+                if missing:
+                    raise ValueError(f"landscape.observed_sets.{L}: components {missing} are not in "
+                                     "twin.observed")  # fmt: skip
 
     @property
     def total_sweeps(self) -> int:
@@ -176,16 +412,26 @@ def _build(cls, data, where: str):
     values = {}
     for name, value in data.items():
         default = known[name].default
+        if default is dataclasses.MISSING:  # a mapping (default_factory): checked by the section
+            values[name] = value
+            continue
         if isinstance(default, bool) or default is None or isinstance(default, (dict, tuple)):
             values[name] = tuple(value) if isinstance(value, list) else value
             continue
-        if isinstance(default, int) and not isinstance(value, int):
+        if isinstance(default, int) and (isinstance(value, bool) or not isinstance(value, int)):
             raise ValueError(f"{where}.{name}: must be an integer, got {value!r}")
-        if isinstance(default, float) and not isinstance(value, (int, float)):
+        if isinstance(default, float) and (isinstance(value, bool) or not isinstance(value, (int, float))):
             raise ValueError(f"{where}.{name}: must be a number, got {value!r}")
         if isinstance(default, str) and not isinstance(value, str):
             raise ValueError(f"{where}.{name}: must be a string, got {value!r}")
-        values[name] = float(value) if isinstance(default, float) else value
+        if isinstance(default, float):
+            try:
+                value = float(value)
+            except OverflowError:
+                value = math.inf
+            if not math.isfinite(value):
+                raise ValueError(f"{where}.{name}: must be a finite number, got {data[name]!r}")
+        values[name] = value
     try:
         return cls(**values)
     except ValueError as exc:
@@ -200,10 +446,10 @@ def from_dict(data: dict) -> ExperimentConfig:
     if unknown:
         raise ValueError(f"{unknown[0]}: unknown top-level key (known: experiment, mode, compare_with, "
                          f"{', '.join(_SECTIONS)})")  # fmt: skip
+    experiment = _safe_name("experiment", data.get("experiment", "paper"))
+    if data.get("compare_with") is not None:
+        _safe_name("compare_with", data["compare_with"])
     sections = {name: _build(cls, data.get(name, {}) or {}, name) for name, cls in _SECTIONS.items()}
-    experiment = data.get("experiment", "paper")
-    if not isinstance(experiment, str) or not experiment or "/" in experiment:
-        raise ValueError(f"experiment: must be a non-empty name without '/', got {experiment!r}")
     return ExperimentConfig(experiment=experiment, mode=data.get("mode", "sampling"),
                             compare_with=data.get("compare_with"), **sections)  # fmt: skip
 

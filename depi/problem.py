@@ -6,6 +6,8 @@ with parameters uniform within bounds (a constant inside, impossible outside).
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -15,14 +17,56 @@ from depi.kernels.common import MEASUREMENTS
 from depi.models.base import Model
 
 
-def _finite_positive(name: str, value) -> float:
+def is_number(value) -> bool:
+    """A real number that is not a boolean (Python or NumPy scalars, 0-d arrays)."""
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        return value.dtype.kind in "iuf"
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def finite_number(name: str, value, rule: str = "a finite number") -> float:
+    """``float(value)``, or ``ValueError`` naming ``name`` and the value if it is not a
+    finite real number (booleans and strings are refused, not converted)."""
     try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: must be a positive number, got {value!r}") from None
-    if not np.isfinite(v) or v <= 0:
-        raise ValueError(f"{name}: must be a positive finite number, got {value!r}")
+        v = float(value) if is_number(value) else None
+    except OverflowError:
+        v = None
+    if v is None or not math.isfinite(v):
+        raise ValueError(f"{name}: must be {rule}, got {value!r}")
     return v
+
+
+def _finite_positive(name: str, value) -> float:
+    rule = "a positive finite number"
+    v = finite_number(name, value, rule)
+    if v <= 0:
+        raise ValueError(f"{name}: must be {rule}, got {value!r}")
+    return v
+
+
+def is_integral(value) -> bool:
+    """An integer, or a float with an integral value (not a boolean)."""
+    if not is_number(value):
+        return False
+    if isinstance(value, (int, np.integer)):
+        return True
+    v = float(value)
+    return math.isfinite(v) and v.is_integer()
+
+
+def integer(name: str, value, minimum: int | None = None, maximum: int | None = None) -> int:
+    """``int(value)`` for an integer (or an integral float) within [minimum, maximum];
+    ``ValueError`` naming ``name`` and the value otherwise (booleans are refused)."""
+    if minimum is not None and maximum is not None:
+        rule = f"an integer in [{minimum}, {maximum}]"
+    else:
+        rule = "an integer" + (f" >= {minimum}" if minimum is not None else "") + (
+            f" <= {maximum}" if maximum is not None else "")  # fmt: skip
+    low = minimum is not None and is_integral(value) and value < minimum
+    high = maximum is not None and is_integral(value) and value > maximum
+    if not is_integral(value) or low or high:
+        raise ValueError(f"{name}: must be {rule}, got {value!r}")
+    return int(value)
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,6 +91,9 @@ class Observations:
     t0: float = 0.0
 
     def __post_init__(self):
+        kind = np.asarray(self.y).dtype.kind
+        if kind in "bUSc":
+            raise ValueError(f"y: must be real numbers, got an array of dtype {np.asarray(self.y).dtype}")
         y = np.array(self.y, dtype=np.float64)
         mask = np.array(self.mask)
         if y.ndim != 2 or y.shape[0] < 2:
@@ -67,7 +114,7 @@ class Observations:
         object.__setattr__(self, "y", y)
         object.__setattr__(self, "mask", mask)
         object.__setattr__(self, "dt", _finite_positive("dt", self.dt))
-        object.__setattr__(self, "t0", float(self.t0))
+        object.__setattr__(self, "t0", finite_number("t0", self.t0))
 
     @property
     def m(self) -> int:
@@ -106,19 +153,32 @@ class Problem:
     bounds: tuple[tuple[float, float], ...] | None = None
 
     def __post_init__(self):
+        if not isinstance(self.model, Model):
+            raise ValueError(f"model: must be a depi.models.Model, got {self.model!r}")
+        if not isinstance(self.obs, Observations):
+            raise ValueError(f"obs: must be depi.problem.Observations, got {type(self.obs).__name__}")
         self.model.check_D(self.obs.D)
         object.__setattr__(self, "Rm", _finite_positive("Rm", self.Rm))
         object.__setattr__(self, "Rf", _finite_positive("Rf", self.Rf))
-        if self.measurement not in MEASUREMENTS:
+        if not isinstance(self.measurement, str) or self.measurement not in MEASUREMENTS:
             raise ValueError(f"measurement: must be one of {sorted(MEASUREMENTS)}, got {self.measurement!r}")
-        bounds = self.model.param_bounds if self.bounds is None else self.bounds
-        bounds = tuple((float(lo), float(hi)) for lo, hi in bounds)
-        if len(bounds) != self.model.K:
-            raise ValueError(f"bounds: {self.model.name} has {self.model.K} parameters, got {len(bounds)} bounds")
-        for name, (lo, hi) in zip(self.model.param_names, bounds):
+        given = self.model.param_bounds if self.bounds is None else self.bounds
+        try:
+            given = list(given)
+        except TypeError:
+            raise ValueError(f"bounds: must be a sequence of (low, high) pairs, got {self.bounds!r}") from None
+        if len(given) != self.model.K:
+            raise ValueError(f"bounds: {self.model.name} has {self.model.K} parameters, got {len(given)} bounds")
+        bounds = []
+        for name, pair in zip(self.model.param_names, given):
+            is_pair = not isinstance(pair, (str, bytes)) and np.ndim(pair) == 1 and len(pair) == 2
+            if not (is_pair and all(map(is_number, pair))):
+                raise ValueError(f"bounds.{name}: need a (low, high) pair of numbers, got {pair!r}")
+            lo, hi = float(pair[0]), float(pair[1])
             if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
                 raise ValueError(f"bounds.{name}: need finite low < high, got ({lo}, {hi})")
-        object.__setattr__(self, "bounds", bounds)
+            bounds.append((lo, hi))
+        object.__setattr__(self, "bounds", tuple(bounds))
 
     # Shapes and derived tables -------------------------------------------------------
     @property

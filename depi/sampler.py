@@ -17,7 +17,7 @@ import numpy as np
 
 from depi.kernels.common import beta_at
 from depi.moments import Moments
-from depi.problem import Problem
+from depi.problem import Problem, is_number
 
 
 @dataclass(frozen=True)
@@ -85,29 +85,29 @@ class SamplerSettings:
     hmc_target_accept: float = 0.8
 
     def __post_init__(self):
-        if self.kernel not in KERNELS:
+        if not isinstance(self.kernel, str) or self.kernel not in KERNELS:
             raise ValueError(f"kernel: must be one of {list(KERNELS)}, got {self.kernel!r}")
-        if self.burnin not in BURNINS:
+        if not isinstance(self.burnin, str) or self.burnin not in BURNINS:
             raise ValueError(f"burnin: must be one of {list(BURNINS)}, got {self.burnin!r}")
         for name in ("relax_starts", "relax_ladder", "hmc_leapfrog", "hmc_adapt_every"):
             _check_int(name, getattr(self, name), 1)
         _check_int("hmc_warmup", self.hmc_warmup, 0)
         _check_int("relax_transitions", self.relax_transitions, 0)
-        if not 0.0 < self.hmc_target_accept < 1.0:
+        if not (is_number(self.hmc_target_accept) and 0.0 < self.hmc_target_accept < 1.0):
             raise ValueError(f"hmc_target_accept: must be in (0, 1), got {self.hmc_target_accept!r}")
-        if not 0.0 <= self.hmc_jitter < 1.0:
+        if not (is_number(self.hmc_jitter) and 0.0 <= self.hmc_jitter < 1.0):
             raise ValueError(f"hmc_jitter: must be in [0, 1), got {self.hmc_jitter!r}")
-        if not (isinstance(self.beta0, (int, float)) and 0.0 < self.beta0 <= 1.0):
+        if not (is_number(self.beta0) and 0.0 < self.beta0 <= 1.0):
             raise ValueError(f"beta0: must be in (0, 1], got {self.beta0!r}")
         for name in ("anneal_sweeps", "settle_sweeps"):
             _check_int(name, getattr(self, name), 0)
         for name in ("thin", "end_stride", "trace_stride", "adapt_every"):
             _check_int(name, getattr(self, name), 1)
-        if not 0.0 < self.target_accept < 1.0:
+        if not (is_number(self.target_accept) and 0.0 < self.target_accept < 1.0):
             raise ValueError(f"target_accept: must be in (0, 1), got {self.target_accept!r}")
         for name in ("adapt_gain", "initial_step", "relax_gtol", "hmc_step"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+            if not (is_number(v) and np.isfinite(v) and v > 0):
                 raise ValueError(f"{name}: must be a positive number, got {v!r}")
 
     @property

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from depi.models.base import Model
-from depi.problem import Observations
+from depi.problem import Observations, _finite_positive, finite_number, integer, is_integral
 
 
 @dataclass(frozen=True, eq=False)
@@ -38,8 +38,10 @@ def integrate(model: Model, x0, params, dt: float, steps: int) -> np.ndarray:
     params = np.ascontiguousarray(params, dtype=np.float64)
     if params.shape != (model.K,):
         raise ValueError(f"params: {model.name} needs shape ({model.K},), got {params.shape}")
-    if steps < 0:
-        raise ValueError(f"steps: must be >= 0, got {steps}")
+    if x0.ndim != 1:
+        raise ValueError(f"x0: must have shape (D,), got {x0.shape}")
+    finite_number("dt", dt)
+    steps = integer("steps", steps, 0)
     out = np.empty((steps + 1, x0.shape[0]))
     model.kernels.rk4_trajectory(x0, params, model.read_table(x0.shape[0]), float(dt), int(steps), out)
     return out
@@ -66,20 +68,31 @@ def make_twin(
     the truth, so two twins with one seed and one total length share their data.
     """
     model.check_D(D)
+    D = int(D)
+    given = np.asarray(params).reshape(-1)
+    if given.size != model.K:
+        raise ValueError(f"params: {model.name} has {model.K} parameters, got {given.tolist()}")
+    for name, value in zip(model.param_names, given.tolist()):
+        finite_number(f"params.{name}", value)
     params = np.asarray(params, dtype=np.float64).reshape(-1)
-    if params.shape != (model.K,):
-        raise ValueError(f"params: {model.name} has {model.K} parameters, got {params.tolist()}")
-    for name, value, minimum in (("m", m, 1), ("m_pred", m_pred, 0), ("spinup_steps", spinup_steps, 0),
-                                 ("obs_stride", obs_stride, 1)):  # fmt: skip
-        if int(value) != value or value < minimum:
-            raise ValueError(f"{name}: must be an integer >= {minimum}, got {value!r}")
-    if not (np.isfinite(sigma) and sigma >= 0):
-        raise ValueError(f"sigma: must be >= 0, got {sigma!r}")
-    observed = np.asarray(observed, dtype=np.int64).reshape(-1)
+    _finite_positive("dt", dt)
+    m, m_pred = integer("m", m, 1), integer("m_pred", m_pred, 0)
+    spinup_steps, obs_stride = integer("spinup_steps", spinup_steps, 0), integer("obs_stride", obs_stride, 1)
+    finite_number("sigma", sigma, "a finite number >= 0")
+    if not sigma >= 0:
+        raise ValueError(f"sigma: must be a finite number >= 0, got {sigma!r}")
+    raw = np.asarray(observed)
+    if raw.size and (raw.dtype.kind not in "iuf" or not all(is_integral(c) for c in raw.reshape(-1))):
+        raise ValueError(f"observed: need integer component indices, got {raw.tolist()}")
+    observed = raw.astype(np.int64).reshape(-1)
     if observed.size == 0:
         raise ValueError("observed: no observed components")
     if observed.min() < 0 or observed.max() >= D or np.unique(observed).size != observed.size:
         raise ValueError(f"observed: need distinct components in [0, {D}), got {observed.tolist()}")
+    if obs_until is not None:
+        if not (is_integral(obs_until) and 0 <= obs_until <= m):
+            raise ValueError(f"obs_until: must be an integer in [0, m = {m}], got {obs_until!r}")
+        obs_until = int(obs_until)
 
     rng = np.random.default_rng(seed)
     x0 = rng.normal(0.0, 1.0, size=D)
@@ -88,8 +101,6 @@ def make_twin(
     if not np.isfinite(truth).all():
         raise ValueError("params: the model diverged while generating the truth")
     obs_until = m if obs_until is None else obs_until
-    if int(obs_until) != obs_until or not 0 <= obs_until <= m:
-        raise ValueError(f"obs_until: must be an integer in [0, m = {m}], got {obs_until!r}")
     mask = np.zeros((m + 1, D), dtype=bool)
     mask[: obs_until + 1 : obs_stride, observed] = True
     y = (truth + sigma * rng.standard_normal(truth.shape))[: m + 1]

@@ -18,6 +18,8 @@ and registers a :class:`Model` with :func:`register`. See ``depi/models/lorenz96
 
 from __future__ import annotations
 
+import math
+import numbers
 import sys
 import types
 from collections.abc import Callable
@@ -65,9 +67,29 @@ class Model:
         """Number of parameters."""
         return len(self.param_names)
 
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"name: must be a non-empty string, got {self.name!r}")
+        names = tuple(self.param_names)
+        if not all(isinstance(n, str) and n for n in names) or len(set(names)) != len(names):
+            raise ValueError(f"param_names: must be distinct non-empty strings, got {self.param_names!r}")
+        bounds = tuple(self.param_bounds)
+        if len(bounds) != len(names):
+            raise ValueError(f"param_bounds: {self.name} has {len(names)} parameters, "
+                             f"got {len(bounds)} bounds")  # fmt: skip
+        for n, pair in zip(names, bounds):
+            pair = tuple(pair) if np.ndim(pair) == 1 else (pair,)
+            finite = all(_is_number(v) and math.isfinite(v) for v in pair)
+            if not (len(pair) == 2 and finite and pair[0] < pair[1]):
+                raise ValueError(f"param_bounds.{n}: need finite low < high, got {pair!r}")
+        if not (_is_number(self.min_D) and isinstance(self.min_D, (int, np.integer)) and self.min_D >= 1):
+            raise ValueError(f"min_D: must be an integer >= 1, got {self.min_D!r}")
+
     def check_D(self, D: int) -> None:
         """Raise ``ValueError`` if the model is not defined for state dimension D."""
-        if int(D) != D or D < self.min_D:
+        if not _is_number(D) or not (isinstance(D, (int, np.integer)) or (math.isfinite(D) and float(D).is_integer())):
+            raise ValueError(f"D: {self.name} needs an integer D >= {self.min_D}, got {D!r}")
+        if D < self.min_D:
             raise ValueError(f"D: {self.name} needs D >= {self.min_D}, got {D!r}")
 
     def read_table(self, D: int) -> np.ndarray:
@@ -110,11 +132,17 @@ class Model:
         return specialise(TEMPLATES, bindings, source_tag(self.name, module))
 
 
+def _is_number(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
 _REGISTRY: dict[str, Model] = {}
 
 
 def register(model: Model) -> Model:
     """Add a model to the registry under ``model.name`` and return it."""
+    if not isinstance(model, Model):
+        raise ValueError(f"model: must be a depi.models.Model, got {model!r}")
     _REGISTRY[model.name] = model
     return model
 

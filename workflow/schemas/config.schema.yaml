@@ -7,8 +7,10 @@ additionalProperties: false
 properties:
   experiment:
     type: string
-    pattern: "^[A-Za-z0-9_.-]+$"
-    description: results go to results/<experiment>/
+    pattern: "^[A-Za-z0-9_-]+(\\.[A-Za-z0-9_-]+)*$"
+    description: >
+      results go to results/<experiment>/; a safe name: letters, digits, '_', '-' and
+      inner dots (not '.' or '..', no leading, trailing or consecutive dots, no '/')
     default: paper
   mode:
     type: string
@@ -19,6 +21,7 @@ properties:
       sample it for each of an ensemble of twin data sets (seeds)
   compare_with:
     type: [string, "null"]
+    pattern: "^[A-Za-z0-9_-]+(\\.[A-Za-z0-9_-]+)*$"
     description: >
       an earlier experiment (results/<name>/summary.json) whose RK4 forecast error the
       summary reports beside this one's (for sampling through the prediction window)
@@ -105,8 +108,8 @@ properties:
     default: {}
     properties:
       record_sweeps: {type: integer, minimum: 1, default: 1200000}
-      chunks: {type: integer, minimum: 1, default: 4, description: recording chunks per chain (resume points)}
-      chains: {type: integer, minimum: 1, default: 4}
+      chunks: {type: integer, minimum: 1, maximum: 10000, default: 4, description: recording chunks per chain (resume points)}
+      chains: {type: integer, minimum: 1, maximum: 100, default: 4, description: chain directories take two digits}
       seed: {type: integer, minimum: 0, default: 1, description: root seed; chains get spawned seeds}
   figures:
     type: object
@@ -117,7 +120,7 @@ properties:
         description: components to plot, or "all"
         default: [0, 19]
         oneOf:
-          - {type: array, items: {type: integer, minimum: 0}}
+          - {type: array, items: {type: integer, minimum: 0, maximum: 99}}
           - {const: all}
   recording:
     type: object
