@@ -1,11 +1,13 @@
 # depi: state and parameter estimation by Monte Carlo path integrals (Quinn & Abarbanel).
 #
 #   twin data -> anneal (burn-in checkpoint) -> sampling chunks 0..N-1 per chain
-#   -> per-chain summaries -> merged moments -> forecast -> moments.zarr, summary.json
-#   -> figures -> `snakemake --report`
+#   -> per-chain summaries and recordings -> merged moments -> forecast
+#   -> moments.zarr, summary.json -> figures -> `snakemake --report`
 #
-# Run:     snakemake --cores 2 [--configfile config/test.yaml]
-# Resume:  the same command (see README: Resuming).
+# Run:     snakemake --cores 2 [--configfile config/test.yaml]   (a configfile is an overlay
+#          on config/config.yaml and must set `experiment:`)
+# Resume:  the same command (see README: Resuming). workflow/rules/common.smk refuses a
+#          config that changes finished work and takes the experiment's lock (depi.guard).
 import os
 
 from snakemake.utils import min_version

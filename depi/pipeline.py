@@ -6,22 +6,23 @@ merge (moments over chains) -> forecast -> summarize (``moments.zarr``, ``summar
 where tests reach it. :func:`from_snakemake` is the one entry point the rules' script
 calls; nothing in depi imports Snakemake.
 
-A chunk refuses a previous checkpoint written under a different configuration (model,
-data, action or schedule) or ending at another sweep, so a changed config cannot
-silently continue an old chain.
+Every step checks what it reads against what the config asks for: the twin data
+against the twin settings and the model, and every checkpoint, merged posterior,
+forecast and summary against the chain fingerprint (:func:`fingerprint`), so a result
+sampled under another configuration is refused by name, never merged or continued.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from depi import recording, storage, tables
+from depi import provenance, recording, storage, tables
 from depi.config import ExperimentConfig, from_dict
 from depi.diagnostics import convergence, different_basins
 from depi.forecast import forecast as run_forecast
@@ -60,15 +61,33 @@ def chain_seed(cfg: ExperimentConfig, chain: int) -> np.random.SeedSequence:
     return np.random.SeedSequence(cfg.run.seed).spawn(chain + 1)[chain]
 
 
-def fingerprint(cfg: ExperimentConfig) -> dict:
-    """What a chain's trajectory depends on (not chunking, chain count or figures)."""
+def model_fingerprint(cfg: ExperimentConfig) -> dict:
+    """The model as configured, with the hash of the file that defines it."""
+    model = get_model(cfg.model.name)
+    return {**cfg.to_dict()["model"], "source_sha256": provenance.source_digest(
+        model.module or sys.modules.get(model.component.py_func.__module__))}  # fmt: skip
+
+
+def twin_fingerprint(cfg: ExperimentConfig) -> dict:
+    """What the twin data depend on."""
+    return {"layout": storage.LAYOUT_VERSION, "model": model_fingerprint(cfg), "twin": cfg.to_dict()["twin"]}
+
+
+def fingerprint(cfg: ExperimentConfig, data_digest: str) -> dict:
+    """What a chain's trajectory (and every result reduced from it) depends on: the
+    model and its file, the twin settings and the data's digest, the action, the
+    sampler settings, the root seed, the storage layout (not chunking, chain count,
+    figures or recordings)."""
     d = cfg.to_dict()
-    return {"model": d["model"], "twin": d["twin"], "action": d["action"], "sampler": d["sampler"],
-            "seed": cfg.run.seed}  # fmt: skip
+    return {"layout": storage.LAYOUT_VERSION, "model": model_fingerprint(cfg), "twin": d["twin"],
+            "data": data_digest, "action": d["action"], "sampler": d["sampler"], "seed": cfg.run.seed}  # fmt: skip
 
 
-def _digest(obj) -> str:
-    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=list).encode()).hexdigest()[:16]
+def load_data(cfg: ExperimentConfig, twin_path: Path) -> tuple[TwinData, dict]:
+    """The twin data, checked against this config, and the fingerprint of what is
+    sampled from them."""
+    data = storage.load_twin(twin_path, expect=twin_fingerprint(cfg))
+    return data, fingerprint(cfg, storage.data_digest(data.obs))
 
 
 def _progress_logger(name: str):
@@ -94,71 +113,65 @@ def twin(cfg: ExperimentConfig, out: Path) -> None:
     data = make_twin(model, cfg.model.D, params, dt=t.dt, m=t.m, m_pred=t.m_pred, spinup_steps=t.spinup_steps,
                      sigma=t.sigma, observed=t.observed, obs_stride=t.obs_stride, seed=t.seed,
                      obs_until=t.obs_until)  # fmt: skip
-    storage.save_twin(out, data, model.name, model.param_names, started=time.time())
+    storage.save_twin(out, data, model.name, model.param_names, started=time.time(),
+                      fingerprint=twin_fingerprint(cfg))
     log.info("twin: D=%d m=%d (+%d predicted), %d observations -> %s", cfg.model.D, t.m, t.m_pred,
              int(data.obs.mask.sum()), out)  # fmt: skip
 
 
-def _advance(cfg, twin_path, chain, previous, start, stop, out, name, recording_out=None) -> None:
-    data = storage.load_twin(twin_path)
+def _advance(cfg, twin_path, chain, previous, start, stop, out, name) -> None:
+    data, fp = load_data(cfg, twin_path)
     problem = make_problem(cfg, data)
-    fp = fingerprint(cfg)
     seed_seconds = 0.0
     if previous is None:
         t_seed = time.perf_counter()
         state = init_state(problem, cfg.sampler, chain_seed(cfg, chain))  # burnin relax: the relaxations
         seed_seconds = time.perf_counter() - t_seed
     else:
-        state, _, attrs = storage.load_checkpoint(previous)
-        old = attrs["info"].get("fingerprint")
-        if _digest(old) != _digest(fp):
-            changed = sorted(k for k in fp if _digest(fp[k]) != _digest((old or {}).get(k)))
-            raise ValueError(
-                f"{previous}: written with a different configuration ({', '.join(changed)} changed); "
-                "use a new experiment name or delete the old results"
-            )
+        state, _, attrs = storage.load_checkpoint(previous, expect=fp)
         if attrs["info"].get("chain") != chain:
             raise ValueError(f"{previous}: belongs to chain {attrs['info'].get('chain')}, not {chain}")
     if state.sweep != start:
         raise ValueError(f"{previous}: checkpoint ends at sweep {state.sweep}, {name} starts at {start} "
                          "(were run.chunks or run.record_sweeps changed?)")  # fmt: skip
     log.info("%s: chain %d, sweeps %d..%d", name, chain, start, stop)
-    rec = cfg.recording if recording_out is not None else None
+    rec = cfg.recording if cfg.recording.enabled else None  # what the chain's recording will show
     t0 = time.perf_counter()
     trace = sample(problem, cfg.sampler, state, stop - start, progress=_progress_logger(f"chain {chain} {name}"),
                    snapshot_every=rec.path_every if rec else 0, moments_every=rec.moments_every if rec else 0)  # fmt: skip
     seconds = time.perf_counter() - t0
     info = {"chain": chain, "step": name, "start": start, "stop": stop, "seconds": seconds,
-            "seed_seconds": seed_seconds, "kernel": cfg.sampler.kernel, "fingerprint": fp}  # fmt: skip
-    if rec is not None:
-        t1 = time.perf_counter()
-        recording.write(recording_out, experiment=cfg.experiment, chain=chain, obs=data.obs, truth=data.truth,
-                        trace=trace, param_names=problem.model.param_names, with_blueprint=previous is None)  # fmt: skip
-        info["recording_seconds"] = time.perf_counter() - t1
-        log.info("%s: recording of %d path snapshots in %.2f s -> %s", name, trace.snap_sweep.size,
-                 info["recording_seconds"], recording_out)  # fmt: skip
-    storage.save_checkpoint(out, state, trace, cfg.sampler, info)
+            "seed_seconds": seed_seconds, "kernel": cfg.sampler.kernel}  # fmt: skip
+    storage.save_checkpoint(out, state, trace, cfg.sampler, info, fingerprint=fp)
     log.info("%s: chain %d done in %.1f s (%.0f sweeps/s) -> %s", name, chain, seconds,
              (stop - start) / max(seconds, 1e-9), out)  # fmt: skip
 
 
-def anneal(cfg: ExperimentConfig, twin_path: Path, chain: int, out: Path, recording_out: Path | None = None) -> None:
-    """The burn-in: annealing beta0 -> 1, then settling at beta = 1 (step sizes adapt).
-    With ``recording_out``, also the rerun recording of it."""
-    _advance(cfg, twin_path, chain, None, 0, cfg.sampler.burnin_sweeps, out, "anneal", recording_out)
+def anneal(cfg: ExperimentConfig, twin_path: Path, chain: int, out: Path) -> None:
+    """The burn-in: annealing beta0 -> 1, then settling at beta = 1 (step sizes adapt)."""
+    _advance(cfg, twin_path, chain, None, 0, cfg.sampler.burnin_sweeps, out, "anneal")
 
 
-def chunk(cfg: ExperimentConfig, twin_path: Path, chain: int, k: int, previous: Path, out: Path,
-          recording_out: Path | None = None) -> None:  # fmt: skip
+def chunk(cfg: ExperimentConfig, twin_path: Path, chain: int, k: int, previous: Path, out: Path) -> None:
     """Recording chunk k, continuing from ``previous`` (chunk k-1, or the anneal checkpoint)."""
     start, stop = chunk_bounds(cfg)[k]
-    _advance(cfg, twin_path, chain, previous, start, stop, out, f"chunk {k}", recording_out)
+    _advance(cfg, twin_path, chain, previous, start, stop, out, f"chunk {k}")
 
 
-def merge_recordings(parts: list[Path], out: Path) -> None:
-    """One .rrd per chain from its jobs' recordings."""
-    recording.merge(parts, out)
-    log.info("recording: merged %d parts -> %s (%.1f MB)", len(parts), out, out.stat().st_size / 1e6)
+def chain_recording(cfg: ExperimentConfig, twin_path: Path, chain: int, checkpoints: list[Path], out: Path) -> None:
+    """The chain's rerun recording, built from its checkpoints (burn-in, then every
+    chunk): the path snapshots, running moments and scalars they hold."""
+    data, fp = load_data(cfg, twin_path)
+    traces = [storage.load_checkpoint(p, expect=fp)[1] for p in checkpoints]
+    if not any(t.snap_sweep.size for t in traces):
+        log.warning("recording: the checkpoints of chain %d hold no path snapshots (sampled with recordings "
+                    "off?); the recording has scalars only", chain)  # fmt: skip
+    t0 = time.perf_counter()
+    recording.write(out, experiment=cfg.experiment, chain=chain, obs=data.obs, truth=data.truth, traces=traces,
+                    param_names=get_model(cfg.model.name).param_names)  # fmt: skip
+    log.info("recording: %d path snapshots from %d checkpoints in %.2f s -> %s (%.1f MB)",
+             sum(t.snap_sweep.size for t in traces), len(traces), time.perf_counter() - t0, out,
+             out.stat().st_size / 1e6)  # fmt: skip
 
 
 def _errors(mean, rms, truth, observed) -> dict:
@@ -183,12 +196,12 @@ def _param_stats(problem: Problem, mom: Moments, twin: TwinData) -> dict:
 
 def chain_summary(cfg: ExperimentConfig, twin_path: Path, checkpoints: list[Path], out: Path) -> None:
     """One chain's results (from its last checkpoint) and its action and acceptance."""
-    data = storage.load_twin(twin_path)
+    data, fp = load_data(cfg, twin_path)
     problem = make_problem(cfg, data)
-    state, trace, _ = storage.load_checkpoint(checkpoints[-1])
+    state, trace, _ = storage.load_checkpoint(checkpoints[-1], expect=fp)
     m1, D = problem.m + 1, problem.D
     mom = state.moments
-    infos = [storage.load_checkpoint_info(p) for p in checkpoints]
+    infos = [storage.load_checkpoint_info(p, expect=fp) for p in checkpoints]
     seconds = sum(i["seconds"] for i in infos)
     burnin_seconds = sum(i["seconds"] + i.get("seed_seconds", 0.0) for i in infos if i["step"] == "anneal")
     summary = {
@@ -206,44 +219,49 @@ def chain_summary(cfg: ExperimentConfig, twin_path: Path, checkpoints: list[Path
         "kernel": cfg.sampler.kernel,
         "hmc_step": float(state.hmc_step[0]) if cfg.sampler.kernel == "hmc" else None,
         "relax_actions": np.sort(state.relax_actions).tolist(),
+        "fingerprint": fp,
     }  # fmt: skip
-    out.write_text(json.dumps(summary, indent=2) + "\n")
+    storage.write_json(out, summary)
 
 
 def merge(cfg: ExperimentConfig, twin_path: Path, last_checkpoints: list[Path], out: Path) -> None:
     """Merge the chains' moment accumulators exactly (each chain's last checkpoint holds
     the accumulators over all its recorded sweeps)."""
-    problem = make_problem(cfg, storage.load_twin(twin_path))
-    mom = merge_all([storage.load_checkpoint(p)[0].moments for p in last_checkpoints])
-    storage.save_accumulators(out, mom, problem.m + 1, problem.D, problem.model.param_names)
+    data, fp = load_data(cfg, twin_path)
+    problem = make_problem(cfg, data)
+    # Every chain must have been sampled under this config: one written under another
+    # (an edited config, then more chains) is refused, naming its store and the keys.
+    mom = merge_all([storage.load_checkpoint(p, expect=fp)[0].moments for p in last_checkpoints])
+    storage.save_accumulators(out, mom, problem.m + 1, problem.D, problem.model.param_names, fingerprint=fp,
+                              chains=[Path(p).parent.name for p in last_checkpoints])  # fmt: skip
 
 
 def forecast(cfg: ExperimentConfig, twin_path: Path, posterior: Path, checkpoints: list[Path], out: Path) -> None:
     """RK4 forecast over the prediction window from every stored end state, and from the mean."""
-    data = storage.load_twin(twin_path)
+    data, fp = load_data(cfg, twin_path)
     problem = make_problem(cfg, data)
     steps = data.truth.shape[0] - (problem.m + 1)
     if steps < 1:
         raise ValueError("twin.m_pred: no prediction window to forecast (m_pred = 0)")
-    mom = storage.load_accumulators(posterior)
+    mom = storage.load_accumulators(posterior, expect=fp)
     s = (problem.m + 1) * problem.D
-    traces = [storage.load_checkpoint(p)[1] for p in checkpoints]
+    traces = [storage.load_checkpoint(p, expect=fp)[1] for p in checkpoints]
     end_x = np.concatenate([t.end_x for t in traces])
     end_p = np.concatenate([t.end_params for t in traces])
     fc = run_forecast(problem.model, end_x, end_p, problem.dt, steps, mean_x=mom.mean[s - problem.D: s],
                       mean_params=mom.mean[s:])  # fmt: skip
-    storage.save_forecast(out, fc, data.t[problem.m:])
+    storage.save_forecast(out, fc, data.t[problem.m:], fingerprint=fp)
     log.info("forecast: %d members x %d steps -> %s", end_x.shape[0], steps, out)
 
 
-def chain_diagnostics(cfg: ExperimentConfig, problem: Problem, chains: list[list[Path]]) -> dict:
+def chain_diagnostics(cfg: ExperimentConfig, problem: Problem, chains: list[list[Path]], fp: dict) -> dict:
     """ESS, R-hat (arviz, on the thinned samples of every chain) and the chains' action
     levels during recording; warnings when R-hat > 1.01 or chains sit in different basins."""
     draws, action_means, action_sds, action_traces, seconds = [], [], [], [], 0.0
     for paths in chains:
         traces = []
         for p in paths:
-            _, trace, attrs = storage.load_checkpoint(p)
+            _, trace, attrs = storage.load_checkpoint(p, expect=fp)
             traces.append(trace)
             seconds += attrs["info"]["seconds"]
         samples = [np.concatenate([t.samples_path.reshape(t.sample_sweep.size, -1), t.samples_params], axis=1)
@@ -312,15 +330,15 @@ def summarize(cfg: ExperimentConfig, twin_path: Path, posterior: Path, forecast_
     """``moments.zarr`` over both windows and ``summary.json`` (with convergence
     diagnostics when the chains' checkpoints are given; their table in
     ``diagnostics_out`` (.tsv) and beside it as .html)."""
-    data = storage.load_twin(twin_path)
+    data, fp = load_data(cfg, twin_path)
     problem = make_problem(cfg, data)
     m1, D = problem.m + 1, problem.D
-    mom = storage.load_accumulators(posterior)
+    mom = storage.load_accumulators(posterior, expect=fp)
     fields = {name: getattr(mom, name)[: m1 * D].reshape(m1, D) for name in storage.MOMENT_FIELDS}
     from_mean = None
     summary_fc = {}
     if forecast_path is not None:
-        fc = storage.load_forecast(forecast_path)
+        fc = storage.load_forecast(forecast_path, expect=fp)
         fields = {k: np.concatenate([v, fc[k][1:]]) for k, v in fields.items()}
         from_mean = fc["from_mean"][1:]
         truth = data.truth[m1:]
@@ -333,8 +351,12 @@ def summarize(cfg: ExperimentConfig, twin_path: Path, posterior: Path, forecast_
               for k, n in enumerate(problem.model.param_names)}  # fmt: skip
     # The last time with data: m, unless the sampled window runs past the data (Figure 4).
     last = int(np.nonzero(problem.obs.mask.any(axis=1))[0].max())
-    storage.save_moments(moments_out, fields, data.t, m1, from_mean, params, observed_until=last)
-    chains = [json.loads(Path(p).read_text()) for p in chain_summaries]
+    chains = []
+    for p in chain_summaries:
+        chains.append(json.loads(Path(p).read_text()))
+        provenance.check(p, chains[-1].get("fingerprint"), fp)
+    storage.save_moments(moments_out, fields, data.t, m1, from_mean, params, observed_until=last, fingerprint=fp,
+                         config=cfg.to_dict())  # fmt: skip
     window = slice(0, last + 1)
     summary = {
         "experiment": cfg.experiment,
@@ -358,21 +380,23 @@ def summarize(cfg: ExperimentConfig, twin_path: Path, posterior: Path, forecast_
         else:
             log.warning("compare_with: %s not found; run that experiment first for the comparison", other)
     if checkpoints:
-        summary.update(chain_diagnostics(cfg, problem, checkpoints))
+        summary.update(chain_diagnostics(cfg, problem, checkpoints, fp))
     summary.update({
         "chains": len(chains),
         "sweeps_recorded": int(mom.count),
         "sampling_seconds": float(sum(c["seconds"] for c in chains)),
         "cpu_seconds": float(sum(c["cpu_seconds"] for c in chains)),
         "wall_seconds": float(time.time() - storage.load_twin_attrs(twin_path)["started"]),
-        "per_chain": chains,
+        "per_chain": [{k: v for k, v in c.items() if k != "fingerprint"} for c in chains],
+        "fingerprint": fp,
+        "config": cfg.to_dict(),
     })  # fmt: skip
-    summary_out.write_text(json.dumps(summary, indent=2) + "\n")
+    storage.write_json(summary_out, summary)
     if diagnostics_out is not None:
         rows = diagnostics_table(summary)
-        diagnostics_out.write_text(tables.tsv(rows))
-        diagnostics_out.with_suffix(".html").write_text(tables.html_page(rows, f"{cfg.experiment}: convergence"))
-    log.info("summary: %s", {k: v for k, v in summary.items() if k != "per_chain"})
+        storage.write_text(diagnostics_out, tables.tsv(rows))
+        storage.write_text(diagnostics_out.with_suffix(".html"), tables.html_page(rows, f"{cfg.experiment}: convergence"))
+    log.info("summary: %s", {k: v for k, v in summary.items() if k not in ("per_chain", "fingerprint", "config")})
 
 
 def figure(cfg: ExperimentConfig, twin_path: Path, moments: Path, component: int, out: Path) -> None:
@@ -384,7 +408,8 @@ def figure(cfg: ExperimentConfig, twin_path: Path, moments: Path, component: int
 
     from depi.plots import component_figure
 
-    fig = component_figure(storage.load_moments(moments), storage.load_twin(twin_path), component)
+    data, fp = load_data(cfg, twin_path)
+    fig = component_figure(storage.load_moments(moments, expect=fp), data, component)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
     plt.close(fig)
@@ -417,7 +442,8 @@ def batch_starts(cfg: ExperimentConfig, batch: int) -> range:
 def relax_batch(cfg: ExperimentConfig, twin_path: Path, L: int, Rf: float, batch: int, out: Path) -> None:
     """Relax A0 from the random starts of one batch; start i is drawn from seed
     (landscape.seed, i), the same for every L and Rf."""
-    problem = landscape_problem(cfg, storage.load_twin(twin_path), L, Rf)
+    data = storage.load_twin(twin_path, expect=twin_fingerprint(cfg))
+    problem = landscape_problem(cfg, data, L, Rf)
     records = []
     for i in batch_starts(cfg, batch):
         path, params = random_start(problem, np.random.default_rng([cfg.landscape.seed, i]))
@@ -427,16 +453,36 @@ def relax_batch(cfg: ExperimentConfig, twin_path: Path, L: int, Rf: float, batch
                         "params": r.params.tolist()})  # fmt: skip
         log.info("L=%d Rf=%g start %d: A0 = %.3f (|grad| %.2g, %d evaluations, %.2f s)", L, Rf, i, r.action,
                  r.gradient_norm, r.evaluations, r.seconds)  # fmt: skip
-    out.write_text(json.dumps(records, indent=1) + "\n")
+    storage.write_text(out, json.dumps({"fingerprint": landscape_fingerprint(cfg, storage.data_digest(data.obs)),
+                                        "L": L, "Rf": Rf, "batch": batch, "relaxations": records}, indent=1) + "\n")
 
 
-def landscape_summary(cfg: ExperimentConfig, batches: dict, out: Path, figure_out: Path) -> None:
+def landscape_fingerprint(cfg: ExperimentConfig, data_digest: str) -> dict:
+    """What the landscape's relaxations depend on."""
+    d = cfg.to_dict()
+    return {"layout": storage.LAYOUT_VERSION, "model": model_fingerprint(cfg), "twin": d["twin"], "data": data_digest,
+            "landscape": d["landscape"]}  # fmt: skip
+
+
+def _batch_records(cfg: ExperimentConfig, path: Path, L: int, Rf: float, expect: dict) -> list[dict]:
+    """The relaxations of one batch file, checked against this config and (L, Rf)."""
+    batch = json.loads(Path(path).read_text())
+    provenance.check(path, batch.get("fingerprint"), expect)
+    if (batch["L"], float(batch["Rf"])) != (L, float(Rf)):
+        raise ValueError(f"{path}: holds L = {batch['L']}, Rf = {batch['Rf']}, not L = {L}, Rf = {Rf}")
+    return batch["relaxations"]
+
+
+def landscape_summary(cfg: ExperimentConfig, twin_path: Path, batches: dict, out: Path, figure_out: Path) -> None:
     """``landscape.json``: per (L, Rf) the final actions, distinct minima and the fraction
-    of starts at the lowest; and the figure (one panel per Rf)."""
+    of starts at the lowest, and the fingerprint of what produced them; and the figure
+    (one panel per Rf)."""
     tol = cfg.landscape.action_atol
+    data = storage.load_twin(twin_path, expect=twin_fingerprint(cfg))
+    fp = landscape_fingerprint(cfg, storage.data_digest(data.obs))
     records = []
     for (L, Rf), paths in sorted(batches.items()):
-        runs = sorted((r for p in paths for r in json.loads(Path(p).read_text())), key=lambda r: r["start"])
+        runs = sorted((r for p in paths for r in _batch_records(cfg, p, L, Rf, fp)), key=lambda r: r["start"])
         actions = [r["action"] for r in runs]
         records.append({
             "L": L, "Rf": Rf, "Rm": cfg.landscape.Rm, "final_actions": actions,
@@ -445,10 +491,11 @@ def landscape_summary(cfg: ExperimentConfig, batches: dict, out: Path, figure_ou
             "lowest_action": min(actions),
             "seconds_per_relaxation": float(np.mean([r["seconds"] for r in runs])),
             "method": cfg.landscape.method,
+            "fingerprint": fp,
         })  # fmt: skip
         log.info("L=%d Rf=%g: %d distinct minima, %.0f%% of starts at the lowest (%.2f)", L, Rf,
                  records[-1]["distinct_minima"], 100 * records[-1]["fraction_at_lowest"], min(actions))  # fmt: skip
-    out.write_text(json.dumps(records, indent=1) + "\n")
+    storage.write_text(out, json.dumps(records, indent=1) + "\n")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -476,6 +523,10 @@ def seeds_summary(cfg: ExperimentConfig, summaries: list[Path], out: Path, table
     records = []
     for p in summaries:
         s = json.loads(Path(p).read_text())
+        seed_cfg = cfg.for_seed(int(s["twin_seed"]))
+        twin_store = Path(p).parent / "twin.zarr"
+        data = storage.load_twin(twin_store, expect=twin_fingerprint(seed_cfg))
+        provenance.check(p, s.get("fingerprint"), fingerprint(seed_cfg, storage.data_digest(data.obs)))
         levels = s.get("action_level_per_chain") or [np.nan]
         records.append({
             "seed": s["twin_seed"],
@@ -501,24 +552,20 @@ def seeds_summary(cfg: ExperimentConfig, summaries: list[Path], out: Path, table
         "wall_seconds_per_seed": float(wall / len(records)),
         "seeds": records,
     }
-    out.write_text(json.dumps(result, indent=2) + "\n")
+    storage.write_json(out, result)
 
     def cell(v):
         return f"{v:.4g}" if isinstance(v, float) else str(v)
 
     rows = [SEED_COLUMNS] + [tuple(cell(r[c]) for c in SEED_COLUMNS) for r in records]
-    table.write_text(tables.tsv(rows))
+    storage.write_text(table, tables.tsv(rows))
     title = f"{cfg.experiment}: reached {result['reached']} of {result['total']} ({cfg.sampler.kernel}, burnin {cfg.sampler.burnin})"
-    table.with_suffix(".html").write_text(tables.html_page(rows, title))
+    storage.write_text(table.with_suffix(".html"), tables.html_page(rows, title))
     log.info("seeds: reached %d of %d (unobserved RMSE < %g)", result["reached"], result["total"],
              cfg.seeds.reached_rmse)  # fmt: skip
 
 
 # The Snakemake entry point ---------------------------------------------------------------------
-def _optional(files, name: str) -> Path | None:
-    return Path(getattr(files, name)) if name in files.keys() else None
-
-
 def from_snakemake(smk) -> None:
     """Run the step named by the rule, with the rule's named inputs, outputs and log.
 
@@ -534,11 +581,11 @@ def from_snakemake(smk) -> None:
     if rule == "twin":
         twin(cfg, st(o.twin))
     elif rule == "anneal":
-        anneal(cfg, st(i.twin), int(w.chain), st(o.state), _optional(o, "recording"))
+        anneal(cfg, st(i.twin), int(w.chain), st(o.state))
     elif rule == "chunk":
-        chunk(cfg, st(i.twin), int(w.chain), int(w.k), st(i.previous), st(o.state), _optional(o, "recording"))
+        chunk(cfg, st(i.twin), int(w.chain), int(w.k), st(i.previous), st(o.state))
     elif rule == "chain_recording":
-        merge_recordings([Path(p) for p in i.parts], Path(o.recording))
+        chain_recording(cfg, st(i.twin), int(w.chain), [st(p) for p in i.checkpoints], Path(o.recording))
     elif rule == "chain_summary":
         chain_summary(cfg, st(i.twin), [st(p) for p in i.checkpoints], Path(o.summary))
     elif rule == "merge":
@@ -559,7 +606,7 @@ def from_snakemake(smk) -> None:
         for p in i.batches:  # .../landscape/L{L}_Rf{Rf}_b{b}.json
             L, Rf, _ = Path(p).stem.split("_")
             grouped.setdefault((int(L[1:]), float(Rf[2:])), []).append(p)
-        landscape_summary(cfg, grouped, Path(o.landscape), Path(o.figure))
+        landscape_summary(cfg, st(i.twin), grouped, Path(o.landscape), Path(o.figure))
     elif rule == "seeds":
         seeds_summary(cfg, [Path(p) for p in i.summaries], Path(o.seeds), Path(o.table))
     elif rule == "figure":

@@ -1,10 +1,9 @@
 """Rerun recordings (.rrd) of a chain's evolving paths: all rerun logging lives here.
 
 One recording per chain (application id ``depi``, recording id
-``<experiment>-chain<CC>``); every job of the chain (the burn-in and each sampling
-chunk) writes its own file with those ids, so the files open as one continuous
-recording, and ``rerun rrd merge`` joins them into one. Timeline ``sweep``: the chain's
-global sweep index, continuing across chunks.
+``<experiment>-chain<CC>``), written from the traces the chain's checkpoints hold (the
+burn-in, then every sampling chunk), so it can always be rebuilt from them. Timeline
+``sweep``: the chain's global sweep index, continuing across chunks.
 
 Entities (component ``a`` as two digits)::
 
@@ -28,7 +27,9 @@ read the right way up, and a value read back from a recording is the negated y.
 
 from __future__ import annotations
 
+import errno
 import os
+import shutil
 import uuid
 from pathlib import Path
 
@@ -114,40 +115,67 @@ def write(
     chain: int,
     obs: Observations,
     truth: np.ndarray | None,
-    trace: Trace,
+    traces: list[Trace],
     param_names,
-    with_blueprint: bool,
 ) -> None:
-    """Write one job's part of a chain's recording to ``path`` (atomically: a temporary
-    file renamed into place when complete)."""
+    """Write a chain's recording to ``path`` from the traces of its jobs, in order (the
+    burn-in, then every chunk), atomically: a temporary file renamed into place when
+    complete and read back whole. A write error (a full disk) is raised naming the file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex[:8]}")
     rec = rr.RecordingStream(APP_ID, recording_id=recording_id(experiment, chain), send_properties=False)
     try:
-        rec.save(tmp)
-        if with_blueprint:
+        try:
+            rec.save(tmp)
             rec.send_blueprint(blueprint(obs, truth, param_names))
-        t = np.arange(obs.m + 1, dtype=float)  # time steps, see the module docstring
-        _static_context(rec, t, obs, truth)
-        _scalars(rec, trace, obs, param_names)
-        if trace.snap_sweep.size:
-            for a in range(obs.D):
-                _strip_columns(f"paths/{component_name(a)}", rec, trace.snap_sweep, t, trace.snap_path[:, :, a],
-                               COLORS["path"])  # fmt: skip
-        if trace.mom_sweep.size:
-            for a in range(obs.D):
-                name = component_name(a)
-                mean, rms = trace.mom_mean[:, :, a], trace.mom_rms[:, :, a]
-                _strip_columns(f"mean/{name}", rec, trace.mom_sweep, t, mean, COLORS["mean"])
-                _strip_columns(f"band/{name}/lower", rec, trace.mom_sweep, t, mean - rms, COLORS["band"])
-                _strip_columns(f"band/{name}/upper", rec, trace.mom_sweep, t, mean + rms, COLORS["band"])
-        rec.flush()
-        rr.disconnect(recording=rec)
+            t = np.arange(obs.m + 1, dtype=float)  # time steps, see the module docstring
+            _static_context(rec, t, obs, truth)
+            for trace in traces:
+                _log_trace(rec, trace, obs, t, param_names)
+            rec.flush()
+            rr.disconnect(recording=rec)
+            _check_readable(tmp)
+        except Exception as exc:
+            raise _write_error(exc, tmp, path) from exc
         os.replace(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def _log_trace(rec: rr.RecordingStream, trace: Trace, obs: Observations, t: np.ndarray, param_names) -> None:
+    _scalars(rec, trace, obs, param_names)
+    if trace.snap_sweep.size:
+        for a in range(obs.D):
+            _strip_columns(f"paths/{component_name(a)}", rec, trace.snap_sweep, t, trace.snap_path[:, :, a],
+                           COLORS["path"])  # fmt: skip
+    if trace.mom_sweep.size:
+        for a in range(obs.D):
+            name = component_name(a)
+            mean, rms = trace.mom_mean[:, :, a], trace.mom_rms[:, :, a]
+            _strip_columns(f"mean/{name}", rec, trace.mom_sweep, t, mean, COLORS["mean"])
+            _strip_columns(f"band/{name}/lower", rec, trace.mom_sweep, t, mean - rms, COLORS["band"])
+            _strip_columns(f"band/{name}/upper", rec, trace.mom_sweep, t, mean + rms, COLORS["band"])
+
+
+def _check_readable(tmp: Path) -> None:
+    """Rerun writes in a background thread and may not raise on a failed write: read
+    the file back whole."""
+    import rerun.chunk as rc
+
+    for _ in rc.RrdReader(str(tmp)).stream():
+        pass
+
+
+def _write_error(exc: Exception, tmp: Path, path: Path) -> OSError:
+    """The error of a failed recording write, naming the file and, when the disk is
+    full (rerun only logs ENOSPC from its writer thread), saying so."""
+    free = shutil.disk_usage(tmp.parent).free
+    full = free < 4 << 20
+    code = errno.ENOSPC if full else getattr(exc, "errno", None) or errno.EIO
+    reason = f"{os.strerror(errno.ENOSPC)} ({free / 1e6:.2f} MB free)" if full else f"{free / 1e6:.0f} MB free"
+    return OSError(code, f"writing the recording {path} failed: {type(exc).__name__}: {exc}; {reason}")
 
 
 def _scalars(rec: rr.RecordingStream, trace: Trace, obs: Observations, param_names) -> None:
@@ -171,20 +199,3 @@ def _scalars(rec: rr.RecordingStream, trace: Trace, obs: Observations, param_nam
             send(f"scalars/accept/{name}", trace.accept[:, c])
     for k, name in enumerate(param_names):
         send(f"scalars/params/{name}", trace.params[:, k])
-
-
-def merge(parts: list[str | os.PathLike], out: str | os.PathLike) -> None:
-    """Join one chain's recordings into one file with ``rerun rrd merge`` (atomically)."""
-    import subprocess
-    import sys
-
-    out = Path(out)
-    tmp = out.with_name(f".{out.name}.tmp-{uuid.uuid4().hex[:8]}")
-    try:
-        exe = Path(sys.executable).with_name("rerun")
-        cmd = [str(exe) if exe.exists() else "rerun", "rrd", "merge", *map(str, parts), "-o", str(tmp)]
-        subprocess.run(cmd, check=True, capture_output=True, text=True)
-        os.replace(tmp, out)
-    finally:
-        if tmp.exists():
-            tmp.unlink()

@@ -54,14 +54,27 @@ def test_replacing_an_existing_checkpoint(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ck.zarr"]
 
 
-def test_checkpoint_of_an_older_layout_is_refused_by_name(tmp_path):
-    import shutil
-
+def test_a_store_of_an_older_layout_is_refused_by_name(tmp_path):
     problem = random_problem("lorenz96", 5, 4, 0)
     cfg = SamplerSettings(anneal_sweeps=5, settle_sweeps=5)
     state = init_state(problem, cfg, 0)
     target = tmp_path / "ck.zarr"
     storage.save_checkpoint(target, state, sample(problem, cfg, state, 3), cfg)
-    shutil.rmtree(target / "precond_band")  # as written before the HMC kernel existed
-    with pytest.raises(ValueError, match="'precond_band' array: written by an older depi"):
+    g = zarr.open_group(target, mode="r+")
+    g.attrs["depi_layout"] = 1  # as written before stores carried fingerprints and manifests
+    with pytest.raises(storage.IncompleteStoreError, match=r"ck.zarr: layout version 1, expected 2 \(written by "
+                                                           r"another depi version\)"):  # fmt: skip
         storage.load_checkpoint(target)
+
+
+def test_every_file_of_a_store_is_in_its_manifest(tmp_path):
+    problem = random_problem("lorenz96", 5, 4, 0)
+    cfg = SamplerSettings(anneal_sweeps=5, settle_sweeps=5)
+    state = init_state(problem, cfg, 0)
+    target = tmp_path / "ck.zarr"
+    storage.save_checkpoint(target, state, sample(problem, cfg, state, 3), cfg, fingerprint={"seed": 3})
+    attrs = zarr.open_group(target, mode="r").attrs.asdict()
+    files = sorted(p.relative_to(target).as_posix() for p in target.rglob("*") if p.is_file())
+    assert sorted(attrs["manifest"]) == [f for f in files if f != "zarr.json"]
+    assert "trace/samples_path/zarr.json" in attrs["manifest"] and attrs["fingerprint"] == {"seed": 3}
+    storage.verify(target)

@@ -1,6 +1,12 @@
-# Config validation and path helpers shared by the rules.
+# Config validation, the experiment's guards, and path helpers shared by the rules.
+import os
+import sys
+
+import yaml
+from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate
 
+from depi import guard, storage
 from depi.config import from_dict
 from depi.storage import marker
 
@@ -8,6 +14,31 @@ validate(config, "../schemas/config.schema.yaml")
 CFG = from_dict(config)  # validates again, into depi's frozen dataclasses
 
 EXPERIMENT = f"results/{CFG.experiment}"
+
+# Before any job (dry runs too): a --configfile must name its experiment, and the
+# effective config must not change what the experiment's finished work was made under.
+if workflow.is_main_process:
+    _files = workflow.overwrite_configfiles
+    _problem = guard.config_files_problem(_files)
+    if _problem:
+        raise WorkflowError(_problem)
+    if _files:
+        _main = yaml.safe_load(open(os.path.join(workflow.basedir, "config", "config.yaml")))
+        _inherited = guard.inherited_sections(_files, _main)
+        print(f"depi: experiment {CFG.experiment!r} -> {EXPERIMENT}/; config {', '.join(map(str, _files))} "
+              f"over config/config.yaml" + (f" (sections taken from config/config.yaml: {', '.join(_inherited)})"
+              if _inherited else ""), file=sys.stderr)  # fmt: skip
+    guard.check_config(EXPERIMENT, CFG)
+
+
+onstart:
+    # Only when jobs are about to run (not for dry runs, --report or --lint): one run of
+    # an experiment at a time; remove what killed writers left; record the effective config.
+    guard.acquire(EXPERIMENT)
+    for _p in storage.sweep_leftovers(EXPERIMENT):
+        print(f"depi: removed {_p}, left by a killed writer", file=sys.stderr)
+    guard.write_config(EXPERIMENT, CFG)
+
 # mode seeds: every sampling rule runs once per twin data set, under seed_SSS/.
 SEEDS = [f"{s:03d}" for s in CFG.seeds.ids] if CFG.mode == "seeds" else []
 RESULTS = f"{EXPERIMENT}/seed_{{seed}}" if SEEDS else EXPERIMENT
@@ -60,10 +91,10 @@ def chain_ids():
     return [f"{c:02d}" for c in CHAINS]
 
 
-def recording_output(name):
-    """The rerun recording a sampling job writes, when recordings are on; removed once
-    merged into the chain's recording (recordings/chain_CC.rrd)."""
-    return {"recording": temp(f"{RESULTS}/{name}")} if CFG.recording.enabled else {}
+def recording_mem_mb():
+    """Python and rerun (about 500 MB) plus the chain's path snapshots, twice over."""
+    sites = (CFG.twin.m + 1) * CFG.model.D + 1
+    return int(500 + 3 * 8 * CFG.total_sweeps / CFG.recording.path_every * sites / 1e6)
 
 
 def landscape_batches():

@@ -19,6 +19,7 @@ rule relax_batch:
 rule landscape:
     """landscape.json and the figure: final actions, distinct minima, fraction at the lowest."""
     input:
+        twin=store("twin.zarr"),
         batches=landscape_batches(),
     output:
         landscape=f"{RESULTS}/landscape.json",

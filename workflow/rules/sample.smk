@@ -5,7 +5,6 @@ rule anneal:
         twin=store("twin.zarr"),
     output:
         state=store("chains/chain_{chain}/anneal.zarr"),
-        **recording_output("chains/chain_{chain}/anneal.rrd"),
     log:
         f"{RESULTS}/logs/chain_{{chain}}/anneal.log",
     threads: 1
@@ -25,7 +24,6 @@ rule chunk:
         previous=previous_store,
     output:
         state=store("chains/chain_{chain}/chunk_{k}.zarr"),
-        **recording_output("chains/chain_{chain}/chunk_{k}.rrd"),
     log:
         f"{RESULTS}/logs/chain_{{chain}}/chunk_{{k}}.log",
     threads: 1
@@ -58,20 +56,18 @@ rule chain_summary:
 
 
 rule chain_recording:
-    """One rerun recording per chain, merged from its jobs' recordings."""
+    """One rerun recording per chain, built from its checkpoints (rebuilt whenever one
+    is newer; deleting it never reruns sampling)."""
     input:
-        parts=lambda w: [
-            concrete(p, w)
-            for p in [f"{RESULTS}/chains/chain_{w.chain}/anneal.rrd"]
-            + [f"{RESULTS}/chains/chain_{w.chain}/chunk_{k:04d}.rrd" for k in CHUNKS]
-        ],
+        twin=store("twin.zarr"),
+        checkpoints=chain_stores,
     output:
         recording=f"{RESULTS}/recordings/chain_{{chain}}.rrd",
     log:
         f"{RESULTS}/logs/chain_{{chain}}/recording.log",
     threads: 1
     resources:
-        mem_mb=2000,
+        mem_mb=recording_mem_mb(),
         runtime=10,
     conda:
         "../envs/depi.yaml"
