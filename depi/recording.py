@@ -37,6 +37,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from depi import storage
 from depi.problem import Observations
 from depi.sampler import Trace
 
@@ -123,6 +124,13 @@ def write(
     complete and read back whole. A write error (a full disk) is raised naming the file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    with storage.writer_lock(path):  # one writer; a killed writer's leftovers are ours to remove
+        for stale in path.parent.glob(f".{path.name}.tmp-*"):
+            stale.unlink()
+        _write(path, experiment, chain, obs, truth, traces, param_names)
+
+
+def _write(path: Path, experiment, chain, obs, truth, traces, param_names) -> None:
     tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex[:8]}")
     rec = rr.RecordingStream(APP_ID, recording_id=recording_id(experiment, chain), send_properties=False)
     try:

@@ -3,7 +3,6 @@ lint, report, and schema rejection of bad configs."""
 
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -14,6 +13,7 @@ import numpy as np
 import pytest
 import yaml
 import zarr
+from compare import assert_same_stores, assert_same_summary
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile")]
@@ -85,6 +85,49 @@ def test_outputs(test_run):
     for chain in range(cfg["run"]["chains"]):
         log = (root / "logs" / f"chain_{chain:02d}" / "anneal.log").read_text()
         assert "sweeps/s" in log and "beta" in log and "A0" in log
+    # What produced it, recorded with it.
+    effective = yaml.safe_load((root / "config.yaml").read_text())
+    assert summary["config"] == effective and effective["run"] == {**cfg["run"]}
+    assert summary["fingerprint"]["action"] == cfg["action"] and summary["fingerprint"]["model"]["source_sha256"]
+    moments_attrs = zarr.open_group(root / "moments.zarr", mode="r").attrs
+    assert moments_attrs["fingerprint"] == summary["fingerprint"] and moments_attrs["config"] == effective
+
+
+def test_reported_numbers_recomputed_independently(test_run):
+    """f, the unobserved RMSE and the coverage in summary.json, recomputed from the
+    stores by other means: f pooled over the chains' own accumulators (the textbook
+    formula, not depi's pairwise merge), the errors from moments.zarr and twin.zarr."""
+    root, _ = test_run
+    cfg = yaml.safe_load((root / "config.yaml").read_text())
+    summary = json.loads((root / "summary.json").read_text())
+    n, means, m2 = [], [], []
+    for chain in range(cfg["run"]["chains"]):
+        last = zarr.open_group(root / f"chains/chain_{chain:02d}/chunk_{cfg['run']['chunks'] - 1:04d}.zarr", mode="r")
+        n.append(last.attrs["moments_count"])
+        means.append(last["moments_mean"][-1])  # the last site is f
+        m2.append(last["moments_m2"][-1])
+    n, means, m2 = map(np.asarray, (n, means, m2))
+    f_mean = (n * means).sum() / n.sum()
+    f_var = (m2 + n * (means - f_mean) ** 2).sum() / n.sum()
+    assert n.sum() == cfg["run"]["chains"] * cfg["run"]["record_sweeps"]
+    assert summary["f_mean"] == pytest.approx(f_mean, rel=1e-12)
+    assert summary["f_sd"] == pytest.approx(np.sqrt(f_var), rel=1e-9)
+    assert abs(f_mean - cfg["twin"]["params"]["f"]) < 4 * np.sqrt(f_var)  # the truth within 4 sd
+    twin = zarr.open_group(root / "twin.zarr", mode="r")
+    moments = zarr.open_group(root / "moments.zarr", mode="r")
+    m1 = cfg["twin"]["m"] + 1
+    mean, rms, truth = moments["mean"][:m1], moments["rms"][:m1], twin["truth"][:m1]
+    observed = twin["mask"][...].any(axis=0)
+    assert sorted(np.flatnonzero(observed)) == cfg["twin"]["observed"]
+    sq = 0.0
+    for a in np.flatnonzero(~observed):
+        sq += float(((mean[:, a] - truth[:, a]) ** 2).sum())
+    rmse_unobserved = np.sqrt(sq / (m1 * (~observed).sum()))
+    assert summary["rmse_unobserved"] == pytest.approx(rmse_unobserved, rel=1e-12)
+    assert summary["rmse_unobserved"] < 1.0  # the right basin: the unobserved components are recovered
+    covered = sum(abs(mean[i, a] - truth[i, a]) <= rms[i, a] for i in range(m1) for a in range(mean.shape[1]))
+    assert summary["coverage_1sigma"] == pytest.approx(covered / mean.size, abs=1e-15)
+    assert 0.5 < summary["coverage_1sigma"] < 1.0
 
 
 def test_one_recording_per_chain(test_run):
@@ -105,8 +148,8 @@ def test_one_recording_per_chain(test_run):
             if chunk.entity_path == "/paths/x19":
                 sweeps += chunk.to_record_batch().to_pydict()["sweep"]
         assert sweeps == list(range(every - 1, total, every))  # continuous across the chunks
-    # The jobs' parts are removed once merged.
-    assert not list(root.glob("chains/*/*.rrd"))
+    # Built from the checkpoints: no per-job parts exist.
+    assert not list(root.glob("chains/**/*.rrd"))
 
 
 def test_landscape_experiment(tmp_path):
@@ -142,7 +185,7 @@ def test_prediction_and_lorentzian_experiments(test_run):
     assert pred["compared_with"]["experiment"] == "test" and pred["compared_with"]["forecast_rmse_ensemble"] > 0
     assert not (workdir / "results/test-prediction/forecast.zarr").exists()  # no RK4 step in this one
     lor = zarr.open_group(workdir / "results/test-lorentzian/chains/chain_00/chunk_0000.zarr", mode="r")
-    assert lor.attrs["info"]["fingerprint"]["action"]["measurement"] == "lorentzian"
+    assert lor.attrs["fingerprint"]["action"]["measurement"] == "lorentzian"
 
 
 def test_second_run_does_nothing(test_run):
@@ -209,17 +252,12 @@ def test_sigkill_mid_chunk_then_resume_is_bit_identical(tmp_path):
     assert chains / "chunk_0000.zarr" / "zarr.json" in done_before
     assert chains / "chunk_0001.zarr" / "zarr.json" not in done_before
 
-    out = snakemake(killed, "--cores", "2", "--configfile", str(cfg))  # the documented command, again
+    snakemake(killed, "--cores", "2", "--configfile", str(cfg))  # the documented command, again
     for p, mtime in done_before.items():
         assert p.stat().st_mtime_ns == mtime, f"{p} was recomputed"
-    assert not list(killed.glob("results/resume/chains/*/.*tmp-*")), "temporary stores left behind"
-    a = zarr.open_group(ref / "results/resume/moments.zarr", mode="r")
-    b = zarr.open_group(killed / "results/resume/moments.zarr", mode="r")
-    for name in ("mean", "rms", "skewness", "kurtosis", "forecast_from_mean"):
-        np.testing.assert_array_equal(a[name][...], b[name][...], err_msg=name)
-    sa = json.loads((ref / "results/resume/summary.json").read_text())
-    sb = json.loads((killed / "results/resume/summary.json").read_text())
-    assert (sa["f_mean"], sa["f_sd"]) == (sb["f_mean"], sb["f_sd"])
+    assert not list(killed.glob("results/resume/**/.*tmp-*")), "temporary stores left behind"
+    assert_same_stores(ref / "results", killed / "results")  # every array of every store
+    assert_same_summary(ref / "results/resume/summary.json", killed / "results/resume/summary.json")
 
 
 def test_changed_config_refuses_to_continue_old_chain(tmp_path):
@@ -232,8 +270,13 @@ def test_changed_config_refuses_to_continue_old_chain(tmp_path):
     small["action"] = {"Rf": 50.0}
     cfg.write_text(yaml.safe_dump(small))
     out = snakemake(tmp_path, "--cores", "2", "--configfile", str(cfg), check=False)
+    assert out.returncode != 0  # refused at start, from the experiment's recorded config
+    assert "action.Rf: 100.0 then, 50.0 now" in out.stdout + out.stderr
+    (tmp_path / "results/change/config.yaml").unlink()  # then the chunk refuses, from the checkpoint's fingerprint
+    out = snakemake(tmp_path, "--cores", "2", "--configfile", str(cfg), check=False)
     assert out.returncode != 0
-    assert "written with a different configuration (action changed)" in out.stdout + out.stderr
+    assert ("anneal.zarr: written under a different configuration (action.Rf changed: action.Rf: 100.0 in the "
+            "store, 50.0 expected)") in out.stdout + out.stderr
 
 
 @pytest.mark.parametrize(
@@ -245,6 +288,11 @@ def test_changed_config_refuses_to_continue_old_chain(tmp_path):
         ({"run": {"chains": 0}}, "chains"),
         ({"color": "red"}, "color"),
         ({"action": {"measurement": "cauchy"}}, "measurement"),
+        ({"experiment": ".."}, "'..' does not match"),
+        ({"experiment": "."}, "'.' does not match"),
+        ({"compare_with": "../paper"}, "'../paper' does not match"),
+        ({"run": {"chains": 101}}, "101 is greater than the maximum of 100"),
+        ({"figures": {"components": [0, 100]}}, "components"),
     ],
 )
 def test_schema_rejects_bad_config(tmp_path, patch, needle):
