@@ -19,7 +19,7 @@ Import it from a test like the other sibling modules (``from compare import ...`
     True for a key containing ``seconds``, ``wall`` or ``per_s`` (``wall_seconds``,
     ``cpu_seconds``, ``ess_per_s_f``, ...): measured, not computed, so a run elsewhere differs.
 
-Every failure message names the store and array, or the key path (``per_chain[1].f_mean``).
+Every failure message names the store and array, or the file and key path (``per_chain[1].f_mean``).
 """
 
 from __future__ import annotations
@@ -108,4 +108,9 @@ def _compare(x, y, where: str) -> None:
 
 def assert_same_summary(a, b) -> None:
     """Two summary.json files (paths or dicts) agree in everything but timings (see module doc)."""
-    _compare(_load(a), _load(b), "")
+    try:
+        _compare(_load(a), _load(b), "")
+    except AssertionError as e:
+        if isinstance(a, dict):
+            raise
+        raise AssertionError(f"{a} vs {b}: {e}") from None

@@ -18,7 +18,7 @@ import subprocess
 import time
 from pathlib import Path
 
-BINARIES = ("munged", "mungekey", "slurmctld", "slurmd", "sbatch", "squeue", "sinfo", "scancel")
+BINARIES = ("munged", "mungekey", "slurmctld", "slurmd", "sbatch", "squeue", "sinfo", "scancel", "scontrol")
 CONF = Path("/etc/slurm/slurm.conf")
 MARKER = "# written by depi's tests/slurm.py\n"
 
@@ -99,10 +99,27 @@ class Cluster:
         self.pidfiles.append(pidfile)
         subprocess.run("munge -n | unmunge", shell=True, check=True, capture_output=True)
 
-    def squeue(self) -> list[tuple[str, str, str]]:
-        """(job id, state, comment) of every job in the queue."""
-        out = subprocess.run(["squeue", "-h", "-o", "%i|%T|%k"], capture_output=True, text=True, env=self.env)
+    def squeue(self, all_states: bool = False) -> list[tuple[str, str, str]]:
+        """(job id, state, comment) of every job in the queue (empty if squeue fails).
+
+        With ``all_states``, also the finished jobs (COMPLETED, CANCELLED, FAILED, ...)
+        that slurmctld still holds: for MinJobAge = 300 s after they end, so a poll every
+        few seconds sees every job of a run. The Snakemake plugin's comment is
+        ``rule_<rule>`` or ``rule_<rule>_wildcards_<values joined by _>``."""
+        cmd = ["squeue", "-h", "-o", "%i|%T|%k"] + (["-t", "all"] if all_states else [])
+        out = subprocess.run(cmd, capture_output=True, text=True, env=self.env)
         return [tuple(line.split("|", 2)) for line in out.stdout.splitlines() if line.strip()]
+
+    def job_state(self, job_id: str) -> str | None:
+        """JobState from ``scontrol show job`` (RUNNING, CANCELLED, COMPLETED, ...), or
+        None if slurmctld does not know the job (never submitted, or forgotten MinJobAge
+        after it ended)."""
+        out = subprocess.run(["scontrol", "-o", "show", "job", str(job_id)], capture_output=True, text=True,
+                             env=self.env)  # fmt: skip
+        for field in out.stdout.split():
+            if field.startswith("JobState="):
+                return field.split("=", 1)[1]
+        return None
 
     def scancel(self, job_id: str) -> None:
         subprocess.run(["scancel", job_id], check=True, env=self.env)
