@@ -44,8 +44,8 @@ def test_recording_content(chain, tmp_path):
     problem, cfg, start, first, second = chain
     path = tmp_path / "anneal.rrd"
     truth = np.zeros((problem.m + 1, problem.D))
-    recording.write(path, experiment="exp", chain=3, obs=problem.obs, truth=truth, trace=first,
-                    param_names=problem.model.param_names, with_blueprint=True)  # fmt: skip
+    recording.write(path, experiment="exp", chain=3, obs=problem.obs, truth=truth, traces=[first],
+                    param_names=problem.model.param_names)  # fmt: skip
     ids, rows = read(path)
     assert ids == [("depi", "exp-chain03")]
     for a in range(problem.D):
@@ -65,8 +65,8 @@ def test_recording_content(chain, tmp_path):
 def test_logged_path_equals_the_chain_state_it_was_logged_from(chain, tmp_path):
     problem, cfg, start, first, second = chain
     path = tmp_path / "chunk.rrd"
-    recording.write(path, experiment="exp", chain=3, obs=problem.obs, truth=None, trace=second,
-                    param_names=problem.model.param_names, with_blueprint=False)  # fmt: skip
+    recording.write(path, experiment="exp", chain=3, obs=problem.obs, truth=None, traces=[second],
+                    param_names=problem.model.param_names)  # fmt: skip
     _, rows = read(path)
     row = rows["/paths/x04"][3]
     sweep = row["sweep"]
@@ -82,20 +82,18 @@ def test_logged_path_equals_the_chain_state_it_was_logged_from(chain, tmp_path):
     assert len(rows["/band/x04/lower"]) == len(rows["/band/x04/upper"]) == 5
 
 
-def test_chunks_merge_into_one_continuous_recording(chain, tmp_path):
+def test_a_chains_traces_make_one_continuous_recording(chain, tmp_path):
+    """The chain's recording is written from its jobs' traces in order (as the workflow's
+    chain_recording job does from the checkpoints): one recording, one continuous timeline."""
     problem, cfg, start, first, second = chain
-    parts = []
-    for k, trace in enumerate((first, second)):
-        parts.append(tmp_path / f"part{k}.rrd")
-        recording.write(parts[-1], experiment="exp", chain=0, obs=problem.obs, truth=None, trace=trace,
-                        param_names=problem.model.param_names, with_blueprint=k == 0)  # fmt: skip
-    merged = tmp_path / "chain_00.rrd"
-    recording.merge(parts, merged)
-    ids, rows = read(merged)
+    path = tmp_path / "chain_00.rrd"
+    recording.write(path, experiment="exp", chain=0, obs=problem.obs, truth=None, traces=[first, second],
+                    param_names=problem.model.param_names)  # fmt: skip
+    ids, rows = read(path)
     assert ids == [("depi", "exp-chain00")]
     assert [r["sweep"] for r in rows["/paths/x00"]] == list(range(24, 500, 25))
     assert [r["sweep"] for r in rows["/scalars/action"]] == list(range(9, 500, 10))
-    subprocess.run([RERUN, "rrd", "verify", str(merged)], check=True, capture_output=True)
+    subprocess.run([RERUN, "rrd", "verify", str(path)], check=True, capture_output=True)
 
 
 def test_interrupted_write_leaves_no_recording(chain, tmp_path, monkeypatch):
@@ -105,7 +103,7 @@ def test_interrupted_write_leaves_no_recording(chain, tmp_path, monkeypatch):
         raise RuntimeError("killed")
 
     monkeypatch.setattr(recording, "_scalars", boom)
-    with pytest.raises(RuntimeError):
-        recording.write(tmp_path / "x.rrd", experiment="e", chain=0, obs=problem.obs, truth=None, trace=first,
-                        param_names=("f",), with_blueprint=True)  # fmt: skip
+    with pytest.raises(OSError, match=r"writing the recording .*x.rrd failed: RuntimeError: killed"):
+        recording.write(tmp_path / "x.rrd", experiment="e", chain=0, obs=problem.obs, truth=None, traces=[first],
+                        param_names=("f",))  # fmt: skip
     assert list(tmp_path.iterdir()) == []
