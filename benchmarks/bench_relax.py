@@ -12,7 +12,8 @@ import json
 
 import numpy as np
 
-from depi.landscape import random_start, relax
+from depi.problem import random_start
+from depi.relax import relax
 from depi.models import get_model
 from depi.problem import Problem
 from depi.twin import make_twin

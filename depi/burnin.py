@@ -25,8 +25,8 @@ import logging
 import numpy as np
 
 from depi.kernels.banded import bordered_cholesky
-from depi.landscape import relax
-from depi.problem import Problem
+from depi.relax import relax
+from depi.problem import Problem, random_start
 
 log = logging.getLogger("depi")
 
@@ -35,8 +35,6 @@ def seed_by_relaxation(problem: Problem, settings, rng: np.random.Generator):
     """(path, params, actions): the lowest of ``settings.relax_starts`` annealed
     relaxations, each from a :func:`depi.sampler.random_start` drawn from ``rng`` (which
     also drives the HMC transitions), and every final A0."""
-    from depi.sampler import random_start
-
     betas = np.geomspace(float(settings.beta0), 1.0, int(settings.relax_ladder))
     best, actions = None, []
     for i in range(settings.relax_starts):

@@ -26,7 +26,9 @@ from depi import provenance, recording, storage, tables
 from depi.config import ExperimentConfig, from_dict
 from depi.diagnostics import convergence, different_basins
 from depi.forecast import forecast as run_forecast
-from depi.landscape import distinct_minima, fraction_at_lowest, random_start, relax
+from depi.landscape import distinct_minima, fraction_at_lowest
+from depi.problem import random_start
+from depi.relax import relax
 from depi.models import get_model
 from depi.moments import Moments, merge_all
 from depi.problem import Observations, Problem

@@ -274,3 +274,13 @@ class Problem:
             0.5 * self.dt, self.kind, gpath, gparams,
         )  # fmt: skip
         return a0, gpath, gparams
+
+
+def random_start(problem: Problem, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A random path and parameters: each path value drawn independently from a normal
+    distribution with the mean and standard deviation of all observations (the paper
+    starts from "an arbitrary initial path"), each parameter uniformly within its bounds."""
+    y = problem.obs.y[problem.obs.mask]
+    spread = y.std() if y.size > 1 and y.std() > 0 else 1.0
+    path = rng.normal(y.mean(), spread, size=(problem.m + 1, problem.D))
+    return path, rng.uniform(problem.lo, problem.hi)

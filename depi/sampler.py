@@ -17,7 +17,7 @@ import numpy as np
 
 from depi.kernels.common import beta_at
 from depi.moments import Moments
-from depi.problem import Problem, is_number
+from depi.problem import Problem, is_number, random_start
 
 
 @dataclass(frozen=True)
@@ -243,16 +243,6 @@ class Trace:
 def _multiples(start: int, stop: int, stride: int) -> int:
     """How many s in [start, stop) have (s + 1) % stride == 0 (none if stride is 0)."""
     return stop // stride - start // stride if stride > 0 else 0
-
-
-def random_start(problem: Problem, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """A random path and parameters: each path value drawn independently from a normal
-    distribution with the mean and standard deviation of all observations (the paper
-    starts from "an arbitrary initial path"), each parameter uniformly within its bounds."""
-    y = problem.obs.y[problem.obs.mask]
-    spread = y.std() if y.size > 1 and y.std() > 0 else 1.0
-    path = rng.normal(y.mean(), spread, size=(problem.m + 1, problem.D))
-    return path, rng.uniform(problem.lo, problem.hi)
 
 
 def init_state(problem: Problem, settings: SamplerSettings, seed) -> ChainState:

@@ -8,7 +8,7 @@ from conftest import random_problem
 
 from depi.burnin import gauss_newton_factor
 from depi.kernels import banded
-from depi.landscape import relax
+from depi.relax import relax
 
 
 def dense_from_factor(band, border):

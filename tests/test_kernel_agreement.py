@@ -74,7 +74,7 @@ import pytest
 from scipy.stats import norm
 
 from depi.burnin import seed_by_relaxation
-from depi.landscape import relax
+from depi.relax import relax
 from depi.models import get_model
 from depi.moments import Moments
 from depi.problem import Problem

@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
-from depi.landscape import distinct_minima, fraction_at_lowest, hessian_sparsity, random_start, relax
+from depi.landscape import distinct_minima, fraction_at_lowest
+from depi.problem import random_start
+from depi.relax import hessian_sparsity, relax
 from depi.models import get_model
 from depi.problem import Problem
 from depi.twin import make_twin
