@@ -15,6 +15,9 @@ Samplers (run lengths times ``--scale``):
   relaxed minimum (no seeding relaxations, no Metropolis sweeps) and every transition
   kept (thin 1); 20,000 recorded transitions. Its time includes building and factoring
   the mass matrix.
+- ``mala``: depi's preconditioned MALA (one leapfrog step per transition) with the same
+  settings and start as ``hmc``, 8 x 20,000 recorded transitions (as many gradients as
+  HMC's), every 8th kept (20,000 draws, one per 8 gradients as for HMC).
 - ``nuts``: NumPyro's NUTS through its standard API at its defaults:
   ``MCMC(NUTS(potential_fn=U), num_warmup=500, num_samples=4000, num_chains=1)`` in
   float64, where U(X, f) is A0 of the same problem written in jax.numpy (+inf outside
@@ -241,6 +244,15 @@ def main(argv=None):
     results["hmc"] = row(s_hmc, sec, cpu, n_trans * hmc_settings.hmc_leapfrog, accept=acc, transitions=n_trans,
                          leapfrog_per_transition=hmc_settings.hmc_leapfrog, step="leapfrog")  # fmt: skip
     print("hmc", json.dumps(results["hmc"]), flush=True)
+
+    # MALA: HMC's settings with one leapfrog step per transition, as many gradients as HMC.
+    mala_settings = SamplerSettings(**{**vars(hmc_settings), "kernel": "mala", "thin": hmc_settings.hmc_leapfrog})
+    record = int(20_000 * sc) * hmc_settings.hmc_leapfrog
+    s_mala, sec, cpu, acc = run_depi(problem, mala_settings, start, record)
+    n_trans = mala_settings.burnin_sweeps + record
+    results["mala"] = row(s_mala, sec, cpu, n_trans, accept=acc, transitions=n_trans, leapfrog_per_transition=1,
+                          step="leapfrog")  # fmt: skip
+    print("mala", json.dumps(results["mala"]), flush=True)
 
     if not args.no_nuts:
         try:

@@ -1,5 +1,5 @@
 """Burn-in pieces beyond the Metropolis schedule: seeding a chain from relaxations of A0,
-and the Gauss-Newton preconditioner (mass matrix) of the HMC kernel.
+and the Gauss-Newton preconditioner (mass matrix) of the gradient kernels (HMC, MALA).
 
 Seeding (``burnin: relax``): the action landscape has a few minima (the paper's Figure
 1), and a chain annealed by single-site moves can settle in a wrong one. Each chain
@@ -24,7 +24,9 @@ import logging
 
 import numpy as np
 
+from depi.kernels import hmc
 from depi.kernels.banded import bordered_cholesky
+from depi.kernels.common import Schedule
 from depi.relax import relax
 from depi.problem import Problem, random_start
 
@@ -59,23 +61,13 @@ def seed_by_relaxation(problem: Problem, settings, rng: np.random.Generator):
 def hmc_transitions(problem: Problem, beta: float, path, params, rng, step, n: int, settings) -> None:
     """``n`` HMC transitions at Rf -> beta Rf from (path, params), in place, preconditioned
     at the start and adapting ``step[0]`` every ``hmc_adapt_every`` (nothing recorded)."""
-    m1, D, K = problem.m + 1, problem.D, problem.K
+    target = problem.target._replace(Rf=beta * problem.Rf)
     band, border = gauss_newton_factor(problem, path, params, Rf=beta * problem.Rf)
-    e, ei = np.zeros(0), np.zeros(0, np.int64)
-    never = np.iinfo(np.int64).max
-    problem.model.kernels.run_hmc(
-        path, params, step, np.zeros(1, np.int64), band, border,
-        problem.y0, problem.obs.mask, problem.reads, problem.lo, problem.hi,
-        problem.Rm, beta * problem.Rf, 0.5 * problem.dt, problem.kind,
-        settings.hmc_leapfrog, float(settings.hmc_jitter), never, settings.hmc_adapt_every,
-        float(settings.adapt_gain), float(settings.hmc_target_accept), 1, 1, never,
-        rng, 0, int(n),
-        np.zeros(1, np.int64), e, e, e, e,
-        np.zeros((0, m1, D)), np.zeros((0, K)), ei, np.zeros((0, D)), np.zeros((0, K)), ei,
-        ei, e, e, e, np.zeros((0, 3)), np.zeros((0, K)),
-        0, ei, np.zeros((0, m1, D)), np.zeros((0, K)),
-        np.zeros(6, np.int64), np.zeros(4, np.int64),
-    )  # fmt: skip
+    state = hmc.State(step, np.zeros(1, np.int64), band, border)
+    sched = Schedule(0, 1.0, 0, True, settings.hmc_adapt_every, float(settings.adapt_gain),
+                     float(settings.hmc_target_accept))  # fmt: skip
+    problem.model.kernels.hmc_advance(path, params, state, target, sched, settings.hmc_leapfrog,
+                                      float(settings.hmc_jitter), rng, int(n))  # fmt: skip
 
 
 def gauss_newton_factor(problem: Problem, path, params, ridge: float = 0.0, Rf: float | None = None):
@@ -86,11 +78,9 @@ def gauss_newton_factor(problem: Problem, path, params, ridge: float = 0.0, Rf: 
     band = np.zeros((N, 2 * D))
     border = np.zeros((N + K, K))
     C = np.zeros((K, K))
-    problem.model.kernels.gauss_newton(
-        problem.check_path(path), problem.check_params(params), problem.y0, problem.obs.mask, problem.reads,
-        problem.Rm, float(problem.Rf if Rf is None else Rf), 0.5 * problem.dt, problem.kind, float(ridge),
-        band, border, C,
-    )  # fmt: skip
+    target = problem.target._replace(Rf=float(problem.Rf if Rf is None else Rf))
+    problem.model.kernels.gauss_newton(problem.check_path(path), problem.check_params(params), target, float(ridge),
+                                       band, border, C)  # fmt: skip
     try:
         bordered_cholesky(band, border, C)
     except ValueError:

@@ -15,10 +15,10 @@ from pathlib import Path
 import yaml
 
 from depi.kernels.common import MEASUREMENTS
-from depi.models import get_model
+from depi.models import get_model, known_models
 from depi.models.base import Model
 from depi.problem import finite_number, integer, is_number
-from depi.sampler import SamplerSettings
+from depi.schedule import SamplerSettings
 
 # Experiment names become directories under results/: letters, digits, '_', '-' and
 # inner dots (no '.', '..', leading or trailing dot, '/' or '\\').
@@ -90,9 +90,7 @@ def _model(name) -> Model:
     try:
         return get_model(name)
     except ValueError:
-        from depi.models.base import _REGISTRY
-
-        raise ValueError(f"name: unknown model {name!r} (known: {', '.join(sorted(_REGISTRY))})") from None
+        raise ValueError(f"name: unknown model {name!r} (known: {', '.join(known_models())})") from None
 
 
 @dataclass(frozen=True)

@@ -219,7 +219,7 @@ def chain_summary(cfg: ExperimentConfig, twin_path: Path, checkpoints: list[Path
         "burnin_seconds": burnin_seconds,
         "cpu_seconds": seconds + sum(i.get("seed_seconds", 0.0) for i in infos),
         "kernel": cfg.sampler.kernel,
-        "hmc_step": float(state.hmc_step[0]) if cfg.sampler.kernel == "hmc" else None,
+        "hmc_step": float(state.kernels[cfg.sampler.kernel].step[0]) if cfg.sampler.kernel != "metropolis" else None,
         "relax_actions": np.sort(state.relax_actions).tolist(),
         "fingerprint": fp,
     }  # fmt: skip

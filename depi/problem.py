@@ -13,7 +13,7 @@ from functools import cached_property
 
 import numpy as np
 
-from depi.kernels.common import MEASUREMENTS
+from depi.kernels.common import MEASUREMENTS, Target
 from depi.models.base import Model
 
 
@@ -230,6 +230,12 @@ class Problem:
     def y0(self) -> np.ndarray:
         """y with unobserved entries zeroed (kernels read y only where observed)."""
         return np.where(self.obs.mask, self.obs.y, 0.0)
+
+    @cached_property
+    def target(self) -> Target:
+        """The arrays A0 reads, packed once for the kernels (:class:`depi.kernels.common.Target`)."""
+        return Target(self.y0, self.obs.mask, self.observed, self.reads, self.touch, self.ntouch, self.lo, self.hi,
+                      float(self.Rm), float(self.Rf), 0.5 * self.dt, int(self.kind))  # fmt: skip
 
     # Checks ---------------------------------------------------------------------------
     def check_path(self, path, name: str = "path") -> np.ndarray:

@@ -1,186 +1,59 @@
-"""The Metropolis chain: its settings, its state, and running it for a number of sweeps.
+"""A chain: its state, and running it for a number of sweeps through its phases.
 
 :class:`ChainState` is everything that carries from one sweep to the next (path,
-parameters, step sizes, adaptation counters, sweep counter, the RNG's bit-generator
-state, moment accumulators): saving it after any sweep and loading it again continues
-the chain bit-identically. :class:`Trace` is what a run of sweeps produced (thinned
-samples, end states for forecasting, the action and acceptance trace); runs concatenate.
+parameters, sweep counter, the RNG's bit-generator state, moment accumulators, the
+acceptance window, and each kernel's own state: step sizes, adaptation counters, mass
+matrix): saving it after any sweep and loading it again continues the chain
+bit-identically. :class:`Trace` is what a run of sweeps produced (thinned samples, end
+states for forecasting, the action and acceptance trace); runs concatenate.
+
+:func:`sample` is the orchestrator: it walks the schedule's phases
+(:func:`depi.schedule.phases`), builds a gradient kernel's mass matrix when its phase
+starts (:func:`depi.burnin.preconditioner`), and runs each phase's kernel in blocks
+with the shared recorder (:class:`depi.kernels.record.Recorder`).
 """
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
+from typing import NamedTuple
 
 import numpy as np
 
-from depi.kernels.common import beta_at
+from depi.burnin import preconditioner, seed_by_relaxation
+from depi.kernels import KERNELS
+from depi.kernels.record import Recorder
 from depi.moments import Moments
-from depi.problem import Problem, is_number, random_start
+from depi.problem import Problem, random_start
+from depi.schedule import SamplerSettings, _check_int, phases
 
-
-@dataclass(frozen=True)
-class SamplerSettings:
-    """Schedule and recording settings of a chain (defaults: the paper's schedule).
-
-    Attributes
-    ----------
-    beta0 : float
-        Annealing starts with Rf -> beta0 Rf, in (0, 1].
-    anneal_sweeps : int
-        Sweeps over which beta grows geometrically from beta0 to 1.
-    settle_sweeps : int
-        Sweeps at beta = 1 after annealing, before recording.
-    thin : int
-        Every ``thin``-th recorded sweep is stored as a sample (diagnostics).
-    end_stride : int
-        Every ``end_stride``-th recorded sweep's x(m) and parameters are stored (forecasts).
-    trace_stride : int
-        The action, acceptance and parameters are traced every ``trace_stride`` sweeps.
-    adapt_every : int
-        During burn-in, step sizes adapt every ``adapt_every`` sweeps, each site towards
-        ``target_accept`` with log-step gain ``adapt_gain``. Frozen afterwards.
-    initial_step : float
-        Initial proposal standard deviation of every path value and parameter.
-    kernel : {"metropolis", "hmc"}
-        The transition kernel after burn-in: the paper's single-site Metropolis sweeps,
-        or Gauss-Newton-preconditioned HMC (:mod:`depi.kernels.hmc`); one HMC transition
-        counts as one "sweep" in all counters.
-    burnin : {"paper", "relax"}
-        ``paper``: Metropolis annealing (``anneal_sweeps``) then ``settle_sweeps``.
-        ``relax``: start from the lowest of ``relax_starts`` annealed relaxations of A0
-        from random paths (:mod:`depi.burnin`: ``relax_ladder`` steps of beta from beta0
-        to 1, ``relax_transitions`` HMC transitions at each, then L-BFGS-B to |grad| <
-        ``relax_gtol``), then ``settle_sweeps`` Metropolis sweeps at beta = 1 (kernel
-        metropolis) or nothing (kernel hmc).
-    hmc_warmup : int
-        HMC transitions at the end of burn-in, adapting the leapfrog step every
-        ``hmc_adapt_every`` towards acceptance ``hmc_target_accept``.
-    hmc_leapfrog, hmc_step, hmc_jitter : int, float, float
-        Leapfrog steps per transition, initial step, relative jitter of the step.
-    """
-
-    beta0: float = 0.01
-    anneal_sweeps: int = 200_000
-    settle_sweeps: int = 100_000
-    thin: int = 500
-    end_stride: int = 100
-    trace_stride: int = 100
-    adapt_every: int = 100
-    adapt_gain: float = 1.0
-    target_accept: float = 0.4
-    initial_step: float = 0.5
-    kernel: str = "metropolis"
-    burnin: str = "paper"
-    relax_starts: int = 8
-    relax_ladder: int = 20
-    relax_transitions: int = 50
-    relax_gtol: float = 0.1
-    hmc_warmup: int = 1000
-    hmc_leapfrog: int = 8
-    hmc_step: float = 0.2
-    hmc_jitter: float = 0.2
-    hmc_adapt_every: int = 20
-    hmc_target_accept: float = 0.8
-
-    def __post_init__(self):
-        if not isinstance(self.kernel, str) or self.kernel not in KERNELS:
-            raise ValueError(f"kernel: must be one of {list(KERNELS)}, got {self.kernel!r}")
-        if not isinstance(self.burnin, str) or self.burnin not in BURNINS:
-            raise ValueError(f"burnin: must be one of {list(BURNINS)}, got {self.burnin!r}")
-        for name in ("relax_starts", "relax_ladder", "hmc_leapfrog", "hmc_adapt_every"):
-            _check_int(name, getattr(self, name), 1)
-        _check_int("hmc_warmup", self.hmc_warmup, 0)
-        _check_int("relax_transitions", self.relax_transitions, 0)
-        if not (is_number(self.hmc_target_accept) and 0.0 < self.hmc_target_accept < 1.0):
-            raise ValueError(f"hmc_target_accept: must be in (0, 1), got {self.hmc_target_accept!r}")
-        if not (is_number(self.hmc_jitter) and 0.0 <= self.hmc_jitter < 1.0):
-            raise ValueError(f"hmc_jitter: must be in [0, 1), got {self.hmc_jitter!r}")
-        if not (is_number(self.beta0) and 0.0 < self.beta0 <= 1.0):
-            raise ValueError(f"beta0: must be in (0, 1], got {self.beta0!r}")
-        for name in ("anneal_sweeps", "settle_sweeps"):
-            _check_int(name, getattr(self, name), 0)
-        for name in ("thin", "end_stride", "trace_stride", "adapt_every"):
-            _check_int(name, getattr(self, name), 1)
-        if not (is_number(self.target_accept) and 0.0 < self.target_accept < 1.0):
-            raise ValueError(f"target_accept: must be in (0, 1), got {self.target_accept!r}")
-        for name in ("adapt_gain", "initial_step", "relax_gtol", "hmc_step"):
-            v = getattr(self, name)
-            if not (is_number(v) and np.isfinite(v) and v > 0):
-                raise ValueError(f"{name}: must be a positive number, got {v!r}")
-
-    @property
-    def metropolis_anneal(self) -> int:
-        """Annealing sweeps of the Metropolis burn-in (none when seeded by relaxation)."""
-        return self.anneal_sweeps if self.burnin == "paper" else 0
-
-    @property
-    def metropolis_sweeps(self) -> int:
-        """Metropolis sweeps of the burn-in. With kernel hmc, HMC follows them."""
-        if self.kernel == "metropolis":
-            return self.metropolis_anneal + self.settle_sweeps
-        return self.anneal_sweeps + self.settle_sweeps if self.burnin == "paper" else 0
-
-    @property
-    def burnin_sweeps(self) -> int:
-        return self.metropolis_sweeps + (self.hmc_warmup if self.kernel == "hmc" else 0)
-
-    def beta(self, sweep: int) -> float:
-        """beta at a 0-based sweep index."""
-        return float(beta_at(sweep, float(self.beta0), self.metropolis_anneal))
-
-    def recorded_between(self, start: int, stop: int, stride: int) -> int:
-        """How many sweeps in [start, stop) are recorded sweeps r with r % stride == 0."""
-        r0 = max(start, self.burnin_sweeps) - self.burnin_sweeps
-        r1 = stop - self.burnin_sweeps
-        if r1 <= r0:
-            return 0
-        return -(-r1 // stride) - (-(-r0 // stride))
-
-
-KERNELS = ("metropolis", "hmc")
-BURNINS = ("paper", "relax")
-
-
-def _check_int(name, value, minimum):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name}: must be an integer >= {minimum}, got {value!r}")
+__all__ = ["ChainState", "Progress", "SamplerSettings", "Trace", "init_state", "sample"]
 
 
 @dataclass
 class ChainState:
     """Everything carried from sweep to sweep; ``sweep`` sweeps have been done.
 
-    path : (m+1, D), params : (K,), step_path : (m+1, D), step_params : (K,),
-    accepted_path : (m+1, D) int64, accepted_params : (K,) int64 (adaptation counters),
-    accept_window : (6,) int64 (accepted/attempted per class since the last trace point),
-    rng_state : the PCG64 bit-generator state dict, moments over ((m+1) D + K) values.
-    hmc_step : (1,) the HMC leapfrog step, hmc_accepted : (1,) int64 (its adaptation
-    counter), precond_band : (N, 2D) and precond_border : (N + K, K), the Cholesky
-    factor of the HMC mass matrix (empty until HMC starts; :mod:`depi.kernels.banded`),
-    relax_actions : A0 of the seeding relaxations (empty for the paper's burn-in).
+    path : (m+1, D), params : (K,); accept_window : (6,) int64 (accepted/attempted per
+    class since the last trace point); rng_state : the PCG64 bit-generator state dict;
+    moments over ((m+1) D + K) values; relax_actions : A0 of the seeding relaxations
+    (empty for the paper's burn-in); kernels : each scheduled kernel's own state by
+    name (its module's ``State``, e.g. :class:`depi.kernels.metropolis.State`).
     """
 
     path: np.ndarray
     params: np.ndarray
-    step_path: np.ndarray
-    step_params: np.ndarray
-    accepted_path: np.ndarray
-    accepted_params: np.ndarray
     accept_window: np.ndarray
     sweep: int
     rng_state: dict
     moments: Moments
-    hmc_step: np.ndarray = field(default_factory=lambda: np.full(1, np.nan))
-    hmc_accepted: np.ndarray = field(default_factory=lambda: np.zeros(1, np.int64))
-    precond_band: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
-    precond_border: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     relax_actions: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    kernels: dict[str, NamedTuple] = field(default_factory=dict)
 
     def copy(self) -> ChainState:
-        import copy
-
         return copy.deepcopy(self)
 
 
@@ -234,6 +107,17 @@ class Trace:
     def concat(cls, traces: list[Trace]) -> Trace:
         return cls(*(np.concatenate([getattr(t, f.name) for t in traces]) for f in fields(cls)))
 
+    def recorder(self, settings: SamplerSettings, state: ChainState, snapshot_every: int) -> Recorder:
+        """The kernels' view of this trace's buffers and of the chain's accumulators."""
+        mom = state.moments
+        return Recorder(
+            settings.burnin_sweeps, settings.thin, settings.end_stride, settings.trace_stride, snapshot_every,
+            np.array([mom.count], np.int64), mom.mean, mom.m2, mom.m3, mom.m4, np.empty(mom.mean.shape[0]),
+            self.sample_sweep, self.samples_path, self.samples_params, self.end_sweep, self.end_x, self.end_params,
+            self.trace_sweep, self.beta, self.action_meas, self.action_model, self.accept, self.params,
+            self.snap_sweep, self.snap_path, self.snap_params, state.accept_window, np.zeros(4, np.int64),
+        )  # fmt: skip
+
     @property
     def action(self) -> np.ndarray:
         """A0 at beta = 1 at each trace point."""
@@ -247,31 +131,25 @@ def _multiples(start: int, stop: int, stride: int) -> int:
 
 def init_state(problem: Problem, settings: SamplerSettings, seed) -> ChainState:
     """A chain's starting state from ``seed`` (int or ``numpy.random.SeedSequence``):
-    :func:`random_start` drawn from the chain's own generator, or with ``burnin:
-    relax`` the lowest of the relaxations from its random starts
-    (:func:`depi.burnin.seed_by_relaxation`)."""
+    :func:`depi.problem.random_start` drawn from the chain's own generator, or with
+    ``burnin: relax`` the lowest of the relaxations from its random starts
+    (:func:`depi.burnin.seed_by_relaxation`); each scheduled kernel's initial state."""
     rng = np.random.Generator(np.random.PCG64(seed))
     relax_actions = np.zeros(0)
     if settings.burnin == "relax":
-        from depi.burnin import seed_by_relaxation
-
         path, params, relax_actions = seed_by_relaxation(problem, settings, rng)
     else:
         path, params = random_start(problem, rng)
-    s = float(settings.initial_step)
+    names = dict.fromkeys(p.kernel for p in phases(settings))
     return ChainState(
         path=path,
         params=params,
-        step_path=np.full_like(path, s),
-        step_params=np.minimum(np.full(problem.K, s), problem.hi - problem.lo),
-        accepted_path=np.zeros(path.shape, np.int64),
-        accepted_params=np.zeros(problem.K, np.int64),
         accept_window=np.zeros(6, np.int64),
         sweep=0,
         rng_state=rng.bit_generator.state,
         moments=Moments.empty((problem.m + 1) * problem.D + problem.K),
-        hmc_step=np.full(1, float(settings.hmc_step)),
         relax_actions=np.asarray(relax_actions, dtype=float),
+        kernels={name: KERNELS[name].init(problem, settings) for name in names},
     )
 
 
@@ -300,11 +178,10 @@ def sample(
 ) -> Trace:
     """Run ``n_sweeps`` sweeps, updating ``state`` in place; return what they produced.
 
-    The work is done by the model's jitted ``run_sweeps`` kernel in blocks, so that
-    ``progress`` can be called about every ``progress_seconds``; the blocks do not
-    change the result, which depends only on the state and the number of sweeps.
-    ``snapshot_every`` and ``moments_every`` (0: off) fill the trace's recording-only
-    arrays; they do not change the chain either.
+    Each phase's kernel runs in blocks, so that ``progress`` can be called about every
+    ``progress_seconds``; the blocks do not change the result, which depends only on the
+    state and the number of sweeps. ``snapshot_every`` and ``moments_every`` (0: off)
+    fill the trace's recording-only arrays; they do not change the chain either.
     """
     _check_int("n_sweeps", n_sweeps, 0)
     _check_int("snapshot_every", snapshot_every, 0)
@@ -314,104 +191,60 @@ def sample(
     state.path, state.params = path, params
     start, stop = state.sweep, state.sweep + n_sweeps
     trace = Trace.allocate(problem, settings, start, stop, snapshot_every, moments_every)
-
-    m1, D = problem.m + 1, problem.D
-    Fc, g = np.empty((m1, D)), np.empty((m1 - 1, D))
-    Fs, gs = np.empty((m1, D)), np.empty((m1 - 1, D))
-    hdt = 0.5 * problem.dt
-    kernels = problem.model.kernels
-    kernels.fill_cache(path, params, problem.reads, hdt, Fc, g)
     rng = np.random.Generator(np.random.PCG64())
     rng.bit_generator.state = state.rng_state
-    mom = state.moments
-    count = np.array([mom.count], np.int64)
-    zbuf = np.empty(mom.mean.shape[0])
-    cursor = np.zeros(4, np.int64)
+    rec = trace.recorder(settings, state, snapshot_every)
     burnin = settings.burnin_sweeps
+    m1, D = problem.m + 1, problem.D
     n_mom = 0
-
     block = 1000
     t_start = time.perf_counter()
     t_report = t_start
     done = start
-    # Sweeps before met_end are Metropolis sweeps (all of them with kernel metropolis).
-    met_end = settings.metropolis_sweeps if settings.kernel == "hmc" else stop
-    while done < stop:
-        n = min(block, stop - done)
-        if done < met_end:
-            n = min(n, met_end - done)
-        if moments_every > 0 and done + n > burnin:
-            # End the block where the running moments are to be copied out.
-            next_copy = burnin + ((max(done, burnin) - burnin) // moments_every + 1) * moments_every
-            n = min(n, next_copy - done)
-        if done >= met_end and state.precond_band.size == 0:
-            from depi.burnin import preconditioner
-
-            state.precond_band, state.precond_border = preconditioner(problem, path, params, settings)
-        t0 = time.perf_counter()
-        if done < met_end:
-            kernels.run_sweeps(
-                path, params, state.step_path, state.step_params,
-                state.accepted_path, state.accepted_params,
-                Fc, g, Fs, gs,
-                problem.y0, problem.obs.mask, problem.observed, problem.reads,
-                problem.touch, problem.ntouch, problem.lo, problem.hi,
-                problem.Rm, problem.Rf, hdt, problem.kind,
-                float(settings.beta0), settings.metropolis_anneal, settings.metropolis_sweeps - settings.metropolis_anneal,
-                settings.adapt_every, float(settings.adapt_gain), float(settings.target_accept),
-                settings.thin, settings.end_stride, settings.trace_stride,
-                rng, done, n,
-                count, mom.mean, mom.m2, mom.m3, mom.m4, zbuf,
-                trace.samples_path, trace.samples_params, trace.sample_sweep,
-                trace.end_x, trace.end_params, trace.end_sweep,
-                trace.trace_sweep, trace.beta, trace.action_meas, trace.action_model,
-                trace.accept, trace.params,
-                snapshot_every, trace.snap_sweep, trace.snap_path, trace.snap_params,
-                state.accept_window, cursor,
-            )  # fmt: skip
-        else:
-            kernels.run_hmc(
-                path, params, state.hmc_step, state.hmc_accepted, state.precond_band, state.precond_border,
-                problem.y0, problem.obs.mask, problem.reads, problem.lo, problem.hi,
-                problem.Rm, problem.Rf, hdt, problem.kind,
-                settings.hmc_leapfrog, float(settings.hmc_jitter), burnin, settings.hmc_adapt_every,
-                float(settings.adapt_gain), float(settings.hmc_target_accept),
-                settings.thin, settings.end_stride, settings.trace_stride,
-                rng, done, n,
-                count, mom.mean, mom.m2, mom.m3, mom.m4,
-                trace.samples_path, trace.samples_params, trace.sample_sweep,
-                trace.end_x, trace.end_params, trace.end_sweep,
-                trace.trace_sweep, trace.beta, trace.action_meas, trace.action_model,
-                trace.accept, trace.params,
-                snapshot_every, trace.snap_sweep, trace.snap_path, trace.snap_params,
-                state.accept_window, cursor,
-            )  # fmt: skip
-        elapsed = time.perf_counter() - t0
-        done += n
-        if moments_every > 0 and done > burnin and (done - burnin) % moments_every == 0:
-            m_count = float(count[0])
-            trace.mom_sweep[n_mom] = done - 1
-            trace.mom_mean[n_mom] = mom.mean[: m1 * D].reshape(m1, D)
-            trace.mom_rms[n_mom] = np.sqrt(mom.m2[: m1 * D] / m_count).reshape(m1, D)
-            n_mom += 1
-        # Aim for blocks of about a second, so progress and interrupts stay responsive.
-        block = int(min(max(n / max(elapsed, 1e-9), 1), 1_000_000))
-        now = time.perf_counter()
-        if progress is not None and (now - t_report >= progress_seconds or done == stop):
-            t_report = now
-            i = cursor[2] - 1
-            progress(
-                Progress(
-                    sweep=done,
-                    stop=stop,
-                    sweeps_per_s=(done - start) / max(now - t_start, 1e-9),
-                    beta=settings.beta(done - 1),
-                    accept=tuple(trace.accept[i]) if i >= 0 else (np.nan,) * 3,
-                    params=params.copy(),
-                    action=float(trace.action_meas[i] + trace.action_model[i]) if i >= 0 else np.nan,
+    for phase in phases(settings):
+        end = stop if phase.stop is None else min(stop, phase.stop)
+        if done >= end:
+            continue
+        kernel = KERNELS[phase.kernel]
+        if kernel.PRECONDITIONED and state.kernels[phase.kernel].band.size == 0:
+            band, border = preconditioner(problem, path, params, settings)
+            state.kernels[phase.kernel] = state.kernels[phase.kernel]._replace(band=band, border=border)
+        sched = kernel.schedule(settings, phase)
+        while done < end:
+            n = min(block, end - done)
+            if moments_every > 0 and done + n > burnin:
+                # End the block where the running moments are to be copied out.
+                next_copy = burnin + ((max(done, burnin) - burnin) // moments_every + 1) * moments_every
+                n = min(n, next_copy - done)
+            t0 = time.perf_counter()
+            kernel.run(problem.model.kernels, problem.target, settings, sched, path, params,
+                       state.kernels[phase.kernel], rng, done, n, rec)  # fmt: skip
+            elapsed = time.perf_counter() - t0
+            done += n
+            if moments_every > 0 and done > burnin and (done - burnin) % moments_every == 0:
+                mom = state.moments
+                trace.mom_sweep[n_mom] = done - 1
+                trace.mom_mean[n_mom] = mom.mean[: m1 * D].reshape(m1, D)
+                trace.mom_rms[n_mom] = np.sqrt(mom.m2[: m1 * D] / float(rec.count[0])).reshape(m1, D)
+                n_mom += 1
+            # Aim for blocks of about a second, so progress and interrupts stay responsive.
+            block = int(min(max(n / max(elapsed, 1e-9), 1), 1_000_000))
+            now = time.perf_counter()
+            if progress is not None and (now - t_report >= progress_seconds or done == stop):
+                t_report = now
+                i = rec.cursor[2] - 1
+                progress(
+                    Progress(
+                        sweep=done,
+                        stop=stop,
+                        sweeps_per_s=(done - start) / max(now - t_start, 1e-9),
+                        beta=phase.beta(done - 1),
+                        accept=tuple(trace.accept[i]) if i >= 0 else (np.nan,) * 3,
+                        params=params.copy(),
+                        action=float(trace.action_meas[i] + trace.action_model[i]) if i >= 0 else np.nan,
+                    )
                 )
-            )
-    mom.count = int(count[0])
+    state.moments.count = int(rec.count[0])
     state.sweep = stop
     state.rng_state = rng.bit_generator.state
     return trace

@@ -30,11 +30,13 @@ Kinds
 ``accumulators``, ``forecast``, ``moments``
     Merged moment sums, the RK4 forecast, the reported moments: see their writers.
 ``checkpoint``
-    The chain state: ``path``, ``params``, ``step_path``, ``step_params``,
-    ``accepted_path``, ``accepted_params``, ``accept_window``, ``moments_mean``,
-    ``moments_m2``, ``moments_m3``, ``moments_m4`` (site = flattened (time, component)
-    then parameters); attrs ``sweep``, ``beta`` (of the last sweep done), ``rng_state``, ``moments_count``, ``settings``,
-    ``problem``. Group ``trace``: the :class:`depi.sampler.Trace` arrays of the run that
+    The chain state: ``path``, ``params``, ``accept_window``, ``relax_actions``,
+    ``moments_mean``, ``moments_m2``, ``moments_m3``, ``moments_m4`` (site = flattened
+    (time, component) then parameters); group ``kernel/<name>`` per scheduled kernel:
+    its ``State`` arrays with the dimension names its module declares (``DIMS``);
+    attrs ``sweep``, ``beta`` (of the last sweep done), ``rng_state``,
+    ``moments_count``, ``settings``, ``kernels`` (their names, in schedule order),
+    ``info``. Group ``trace``: the :class:`depi.sampler.Trace` arrays of the run that
     produced it.
 """
 
@@ -58,25 +60,23 @@ import zarr
 from depi import provenance
 from depi.moments import Moments
 from depi.problem import Observations
+from depi.kernels import KERNELS
 from depi.sampler import ChainState, SamplerSettings, Trace
 from depi.twin import TwinData
 
-# 2: fingerprints in every store, a manifest of every file (size, SHA-256) and a digest
-# of the attributes, verified on every read.
-LAYOUT_VERSION = 2
+#: What each layout version changed (named when a store of another version is refused).
+LAYOUT_CHANGES = {
+    2: "fingerprints in every store, a manifest of every file (size, SHA-256) and a digest of the attributes, "
+       "verified on every read",
+    3: "each kernel's own state in its checkpoint group kernel/<name> (was: step_path, hmc_step, precond_band, "
+       "... beside the path)",
+}
+LAYOUT_VERSION = max(LAYOUT_CHANGES)
 
 _STATE_ARRAYS = {
     "path": ("time", "component"),
     "params": ("parameter",),
-    "step_path": ("time", "component"),
-    "step_params": ("parameter",),
-    "accepted_path": ("time", "component"),
-    "accepted_params": ("parameter",),
     "accept_window": ("counter",),
-    "hmc_step": ("scalar",),
-    "hmc_accepted": ("scalar",),
-    "precond_band": ("site", "band"),
-    "precond_border": ("site_or_parameter", "parameter"),
     "relax_actions": ("relaxation",),
 }
 _MOMENT_ARRAYS = ("mean", "m2", "m3", "m4")
@@ -381,8 +381,11 @@ def open_complete(path: str | os.PathLike, kind: str, expect: dict | None = None
     group = _open(path)
     attrs = group.attrs.asdict()
     if attrs.get("depi_layout") != LAYOUT_VERSION:
-        raise IncompleteStoreError(f"{path}: layout version {attrs.get('depi_layout')!r}, expected {LAYOUT_VERSION} "
-                                   "(written by another depi version); delete it (or the experiment's results) "
+        old = attrs.get("depi_layout")
+        changed = "; ".join(f"{v}: {LAYOUT_CHANGES[v]}" for v in sorted(LAYOUT_CHANGES)
+                            if not isinstance(old, int) or v > old)  # fmt: skip
+        raise IncompleteStoreError(f"{path}: layout version {old!r}, expected {LAYOUT_VERSION} (written by another "
+                                   f"depi version; since then {changed}); delete it (or the experiment's results) "
                                    "or use a new experiment name")  # fmt: skip
     if attrs.get("kind") != kind:
         raise IncompleteStoreError(f"{path}: a {attrs.get('kind')!r} store, expected {kind!r}")
@@ -469,11 +472,16 @@ def save_checkpoint(path, state: ChainState, trace: Trace, settings: SamplerSett
         "rng_state": state.rng_state,
         "moments_count": int(state.moments.count),
         "settings": dataclasses.asdict(settings),
+        "kernels": list(state.kernels),
         "info": info or {},
     }
     with atomic_group(path, "checkpoint", attrs, fingerprint) as g:
         for name, dims in _STATE_ARRAYS.items():
             write_array(g, name, getattr(state, name), dims)
+        for kname, kstate in state.kernels.items():
+            kg = g.require_group("kernel").create_group(kname)
+            for name, dims in KERNELS[kname].DIMS.items():
+                write_array(kg, name, getattr(kstate, name), dims)
         for name in _MOMENT_ARRAYS:
             write_array(g, f"moments_{name}", getattr(state.moments, name), ("site",))
         tg = g.create_group("trace")
@@ -499,11 +507,22 @@ def load_checkpoint(path, expect: dict | None = None) -> tuple[ChainState, Trace
     if missing:
         raise DamagedStoreError(f"{path}: no {missing[0]!r} array; {_ADVICE}")
     moments = Moments(int(attrs["moments_count"]), *(read(g, f"moments_{n}", path) for n in _MOMENT_ARRAYS))
+    kernels = {}
+    for kname in attrs["kernels"]:
+        if kname not in KERNELS:
+            raise DamagedStoreError(f"{path}: state of an unknown kernel {kname!r} (known: {list(KERNELS)})")
+        kind = KERNELS[kname]
+        where = f"{path}/kernel/{kname}"
+        if f"kernel/{kname}" not in g:
+            raise DamagedStoreError(f"{where}: missing; {_ADVICE}")
+        kg = g[f"kernel/{kname}"]
+        kernels[kname] = kind.State(**{name: read(kg, name, where) for name in kind.DIMS})
     state = ChainState(
         **{name: read(g, name, path) for name in _STATE_ARRAYS},
         sweep=int(attrs["sweep"]),
         rng_state=attrs["rng_state"],
         moments=moments,
+        kernels=kernels,
     )
     tg = g["trace"]
     trace = Trace(**{name: read(tg, name, f"{path}/trace") for name in _TRACE_DIMS})

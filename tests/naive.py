@@ -47,8 +47,9 @@ def replay_sweeps(F, problem, settings, state, n_sweeps):
     y = np.where(problem.obs.mask, problem.obs.y, 0.0)
     mask = problem.obs.mask
     path, params = state.path.copy(), state.params.copy()
-    step_path, step_params = state.step_path.copy(), state.step_params.copy()
-    acc_path, acc_params = state.accepted_path.copy(), state.accepted_params.copy()
+    ms = state.kernels["metropolis"]
+    step_path, step_params = ms.step_path.copy(), ms.step_params.copy()
+    acc_path, acc_params = ms.accepted_path.copy(), ms.accepted_params.copy()
     rng = np.random.Generator(np.random.PCG64())
     rng.bit_generator.state = state.rng_state
     burnin = settings.anneal_sweeps + settings.settle_sweeps

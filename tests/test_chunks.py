@@ -6,6 +6,7 @@ from conftest import random_problem
 
 from depi import storage
 from depi.sampler import SamplerSettings, Trace, init_state, sample
+from depi.schedule import phases
 
 
 # Metropolis with the paper's burn-in; HMC after the paper's burn-in (the switch from
@@ -16,6 +17,8 @@ KERNELS = [
     dict(kernel="hmc", burnin="relax", relax_starts=2, relax_ladder=3, relax_transitions=5, hmc_warmup=450,
          hmc_leapfrog=3),
     dict(kernel="metropolis", burnin="relax", relax_starts=2, relax_ladder=3, relax_transitions=0, settle_sweeps=450),
+    dict(kernel="mala", burnin="paper", anneal_sweeps=200, settle_sweeps=100, hmc_warmup=150),
+    dict(kernel="mala", burnin="relax", relax_starts=2, relax_ladder=3, relax_transitions=5, hmc_warmup=450),
 ]
 
 
@@ -44,17 +47,22 @@ def test_chunked_run_is_bit_identical(tmp_path, kernel):
 
     assert state.sweep == whole.sweep == total
     assert state.rng_state == whole.rng_state
-    for name in ("path", "params", "step_path", "step_params", "accepted_path", "accepted_params",
-                 "accept_window", "hmc_step", "hmc_accepted", "precond_band", "precond_border",
-                 "relax_actions"):  # fmt: skip
+    for name in ("path", "params", "accept_window", "relax_actions"):
         np.testing.assert_array_equal(getattr(state, name), getattr(whole, name), err_msg=name)
+    # Each kernel's own state: the schedule's kernels, in order, every array equal.
+    assert list(state.kernels) == list(whole.kernels) == list(dict.fromkeys(p.kernel for p in phases(cfg)))
+    for kname, kstate in whole.kernels.items():
+        for name, value in kstate._asdict().items():
+            np.testing.assert_array_equal(getattr(state.kernels[kname], name), value, err_msg=f"{kname}.{name}")
     assert state.moments.count == whole.moments.count == total - 450
     for name in ("mean", "m2", "m3", "m4"):
         np.testing.assert_array_equal(getattr(state.moments, name), getattr(whole.moments, name), err_msg=name)
     for name in vars(whole_trace):
         np.testing.assert_array_equal(getattr(chunked_trace, name), getattr(whole_trace, name), err_msg=name)
     assert len(whole_trace.sample_sweep) == len(range(450, total, 7))
-    # The recorded sweeps are the configured kernel's: HMC builds its preconditioner, Metropolis never.
-    assert (state.precond_band.size > 0) == (cfg.kernel == "hmc")
+    # The recorded sweeps are the configured kernel's: a gradient kernel builds its preconditioner.
+    assert (cfg.kernel == "metropolis") == ("hmc" not in state.kernels and "mala" not in state.kernels)
+    if cfg.kernel != "metropolis":
+        assert state.kernels[cfg.kernel].band.size > 0
     # The kernel moves: some proposals accepted after burn-in, not all.
     assert 0.05 < np.nanmean(whole_trace.accept[whole_trace.trace_sweep >= 450]) < 0.99

@@ -16,10 +16,11 @@ CHAINS = 4
 
 
 # (settings, recorded sweeps or transitions): the single-site Metropolis kernel, and the
-# preconditioned HMC kernel seeded by relaxations.
+# preconditioned HMC and MALA kernels seeded by relaxations.
 KERNELS = {
     "metropolis": (dict(anneal_sweeps=0, settle_sweeps=5_000, thin=10, adapt_every=50), 200_000),
     "hmc": (dict(kernel="hmc", burnin="relax", relax_starts=2, hmc_warmup=1_000, hmc_leapfrog=4, thin=1), 20_000),
+    "mala": (dict(kernel="mala", burnin="relax", relax_starts=2, hmc_warmup=1_000, thin=1), 20_000),
 }
 
 

@@ -18,7 +18,7 @@ PROBE = textwrap.dedent(
     problem = random_problem("lorenz96", 5, 4, 0)
     cfg = SamplerSettings(anneal_sweeps=3, settle_sweeps=3)
     sample(problem, cfg, init_state(problem, cfg, 0), 10)
-    k = problem.model.kernels.run_sweeps
+    k = problem.model.kernels.metropolis_run
     print(json.dumps({{"hits": sum(k.stats.cache_hits.values()), "misses": sum(k.stats.cache_misses.values())}}))
     """
 )
@@ -40,4 +40,4 @@ def test_one_signature_after_repeated_calls():
     state = init_state(problem, cfg, 0)
     for n in (1, 3, 10):
         sample(problem, cfg, state, n)
-    assert len(problem.model.kernels.run_sweeps.signatures) == 1
+    assert len(problem.model.kernels.metropolis_run.signatures) == 1

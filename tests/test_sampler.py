@@ -62,11 +62,12 @@ def test_step_sizes_adapt_in_burnin_only():
     cfg = SamplerSettings(anneal_sweeps=200, settle_sweeps=100, adapt_every=20, initial_step=5.0)
     state = init_state(problem, cfg, 3)
     sample(problem, cfg, state, 300)
-    frozen = state.step_path.copy(), state.step_params.copy()
+    ms = state.kernels["metropolis"]
+    frozen = ms.step_path.copy(), ms.step_params.copy()
     assert not np.allclose(frozen[0], 5.0)
     sample(problem, cfg, state, 200)
-    np.testing.assert_array_equal(state.step_path, frozen[0])
-    np.testing.assert_array_equal(state.step_params, frozen[1])
+    np.testing.assert_array_equal(ms.step_path, frozen[0])
+    np.testing.assert_array_equal(ms.step_params, frozen[1])
 
 
 def test_beta_schedule_is_geometric():

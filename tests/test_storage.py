@@ -61,9 +61,13 @@ def test_a_store_of_an_older_layout_is_refused_by_name(tmp_path):
     target = tmp_path / "ck.zarr"
     storage.save_checkpoint(target, state, sample(problem, cfg, state, 3), cfg)
     g = zarr.open_group(target, mode="r+")
-    g.attrs["depi_layout"] = 1  # as written before stores carried fingerprints and manifests
-    with pytest.raises(storage.IncompleteStoreError, match=r"ck.zarr: layout version 1, expected 2 \(written by "
-                                                           r"another depi version\)"):  # fmt: skip
+    g.attrs["depi_layout"] = 2  # as written before the kernels' own state had its own groups
+    with pytest.raises(storage.IncompleteStoreError, match=r"ck.zarr: layout version 2, expected 3 \(written by "
+                                                           r"another depi version; since then 3: each kernel's own "
+                                                           r"state in its checkpoint group kernel/<name>"):  # fmt: skip
+        storage.load_checkpoint(target)
+    g.attrs["depi_layout"] = 1  # before fingerprints: both changes are named
+    with pytest.raises(storage.IncompleteStoreError, match=r"layout version 1, .*since then 2: fingerprints.*; 3: "):
         storage.load_checkpoint(target)
 
 

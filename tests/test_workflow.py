@@ -14,6 +14,7 @@ import pytest
 import yaml
 import zarr
 from compare import assert_same_stores, assert_same_summary
+from reference import assert_matches_reference
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile")]
@@ -91,6 +92,8 @@ def test_outputs(test_run):
     assert summary["fingerprint"]["action"] == cfg["action"] and summary["fingerprint"]["model"]["source_sha256"]
     moments_attrs = zarr.open_group(root / "moments.zarr", mode="r").attrs
     assert moments_attrs["fingerprint"] == summary["fingerprint"] and moments_attrs["config"] == effective
+    # What users rely on is what it was before the engine redesign (tests/data/reference.json).
+    assert_matches_reference("test", root)
 
 
 def test_reported_numbers_recomputed_independently(test_run):
@@ -164,6 +167,7 @@ def test_landscape_experiment(tmp_path):
         assert r["lowest_action"] == min(r["final_actions"])
     assert (tmp_path / "results/test-landscape/figures/landscape.png").stat().st_size > 10_000
     assert len(list(tmp_path.glob("results/test-landscape/landscape/*.json"))) == len(records) * cfg["batches"]
+    assert_matches_reference("test-landscape", tmp_path / "results/test-landscape")
 
 
 def test_prediction_and_lorentzian_experiments(test_run):
@@ -179,6 +183,7 @@ def test_prediction_and_lorentzian_experiments(test_run):
         ds = xr.open_zarr(workdir / f"results/{name}/moments.zarr", consolidated=False)
         assert ds["mean"].shape == (121, 20) and ds["time"].values[-1] == pytest.approx(6.0)
         assert (workdir / f"results/{name}/figures/x00.png").exists()
+        assert_matches_reference(name, workdir / f"results/{name}")
     pred = json.loads((workdir / "results/test-prediction/summary.json").read_text())
     # Sampled through the prediction window: its own error there, and the RK4 forecast's.
     assert pred["prediction_rmse_path_integral"] > 0 and pred["prediction_rms_growth"] > 1
@@ -354,6 +359,7 @@ def test_seed_ensemble(tmp_path):
     # Different data sets: other truth and noise.
     truths = [zarr.open_group(root / f"seed_{s:03d}" / "twin.zarr", mode="r")["truth"][...] for s in cfg.seeds.ids]
     assert not np.allclose(truths[0], truths[1])
+    assert_matches_reference("test-seeds", root)
     rows = (root / "seeds.tsv").read_text().splitlines()
     assert rows[0].split("\t")[:2] == ["seed", "reached"] and len(rows) == 1 + cfg.seeds.count
     assert (root / "seeds.html").read_text().count("<tr>") == 1 + cfg.seeds.count

@@ -1,12 +1,26 @@
-"""Jitted kernels on plain arrays. The templates here call the model's F_b and are
-compiled per model by :func:`depi._jit.specialise` (reached as ``model.kernels``)."""
+"""Jitted kernels on plain arrays, and the registry of transition kernels.
 
-from depi.kernels import action, hmc, metropolis, rk4
+A transition kernel is one module (``metropolis``, ``hmc``, ``mala``) exposing ``NAME``;
+``TEMPLATES``, its template functions (compiled per model by
+:func:`depi._jit.specialise`, reached as ``model.kernels``); ``State``, its own part of
+the chain state (a NamedTuple of arrays) with ``DIMS``, their dimension names in a
+checkpoint; ``init(problem, settings)``; ``schedule(settings, phase)``, the phase's
+:class:`~depi.kernels.common.Schedule` with its adaptation settings; ``run(...)``, one
+phase's sweeps recorded by :func:`depi.kernels.record.record_step`; ``PRECONDITIONED``
+(whether it needs the Gauss-Newton mass matrix at its phase's start); and
+``NS_PER_SITE_STEP`` (the cluster runtime estimate). Adding a kernel is its module and
+one line in :data:`KERNELS`.
+"""
+
+from depi.kernels import action, hmc, mala, metropolis, record, rk4
+
+#: The transition kernels by name (``sampler.kernel`` in the config).
+KERNELS = {k.NAME: k for k in (metropolis, hmc, mala)}
 
 TEMPLATES = (
     (action, ("fill_cache", "measurement_total", "model_total", "action_parts", "action_gradient",
                 "gradient_into")),
-    (hmc, ("gauss_newton", "energy_gradient", "run_hmc")),
-    (metropolis, ("site_commit", "param_delta", "run_sweeps")),
+    (record, ("record_step",)),
+    *((k, k.TEMPLATES) for k in KERNELS.values()),
     (rk4, ("vector_field", "rk4_trajectory", "rk4_ensemble")),
 )

@@ -1,10 +1,13 @@
-"""Model-independent jitted pieces shared by the kernels: the trapezoidal residual, the
-measurement term of one observed value, and the annealing schedule.
+"""Model-independent pieces shared by the kernels: the problem's arrays packed once
+(:class:`Target`), the trapezoidal residual, the measurement term of one observed value,
+and the annealing factor.
 
 Measurement term of one observed value y at path value x (``kind``):
   0, Gaussian:    (Rm/2) (y - x)^2
   1, Lorentzian:  4 log(1 + (Rm/2) (y - x)^2)   (from P(z) ~ 1/(1 + z^2)^4)
 """
+
+from typing import NamedTuple
 
 import numpy as np
 
@@ -13,6 +16,49 @@ from depi._jit import jit
 GAUSSIAN = 0
 LORENTZIAN = 1
 MEASUREMENTS = {"gaussian": GAUSSIAN, "lorentzian": LORENTZIAN}
+
+
+class Target(NamedTuple):
+    """Everything A0 reads, packed once (built by :attr:`depi.problem.Problem.target`);
+    kernels take it as one argument and unpack it once per call.
+
+    y : (m+1, D) observations, 0 where unobserved;  mask : (m+1, D) bool;
+    observed : (D,) bool, components observed at least once;  reads : (D, R) int64,
+    the components each F_b reads;  touch : (D, W) int64, the components whose F_b read
+    x_a (-1 padded), ntouch : (D,) how many;  lo, hi : (K,) parameter bounds;
+    Rm, Rf : weights;  hdt : dt / 2;  kind : :data:`GAUSSIAN` or :data:`LORENTZIAN`.
+    """
+
+    y: np.ndarray
+    mask: np.ndarray
+    observed: np.ndarray
+    reads: np.ndarray
+    touch: np.ndarray
+    ntouch: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    Rm: float
+    Rf: float
+    hdt: float
+    kind: int
+
+
+class Schedule(NamedTuple):
+    """One phase's schedule as a kernel sees it (built by :mod:`depi.schedule`).
+
+    Sweep s (numbered globally) runs at beta = ``beta_at(s - start, beta0, anneal)``
+    (``anneal`` = 0: beta = 1). With ``adapt``, step sizes adapt after every sweep s with
+    (s + 1) % ``adapt_every`` == 0, each towards ``target_accept`` with log-step gain
+    ``adapt_gain``.
+    """
+
+    start: int
+    beta0: float
+    anneal: int
+    adapt: bool
+    adapt_every: int
+    adapt_gain: float
+    target_accept: float
 
 
 @jit

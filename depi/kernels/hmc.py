@@ -1,4 +1,4 @@
-"""Template kernel: Hamiltonian Monte Carlo on the whole path and parameters at once,
+"""Kernel: Hamiltonian Monte Carlo on the whole path and parameters at once,
 preconditioned by the Gauss-Newton Hessian of A0 (see :mod:`depi._jit`).
 
 With z = (path in time-major order, parameters) and a fixed factor H = L L^T of the
@@ -20,24 +20,76 @@ transition (avoids periodic trajectories). A proposal leaving a parameter's boun
 zero prior density and is rejected. H, eps0 and n_leap are fixed after burn-in, so the
 recorded transitions leave exp(-A0) exactly invariant.
 
-Transitions are numbered globally like sweeps: transitions before ``burnin`` adapt eps0
-every ``adapt_every`` towards ``target_accept`` (log-step gain ``adapt_gain``), later
-ones are recorded (moments, thinned samples, end states) exactly as in
-:mod:`depi.kernels.metropolis`, so a run split into calls gives identical results.
+Transitions are numbered globally like sweeps. In a phase that adapts, eps0 adapts
+every ``adapt_every`` towards ``target_accept`` (log-step gain ``adapt_gain``); after each
+transition the shared recorder (:func:`depi.kernels.record.record_step`) records it, so
+a run split into calls gives identical results. :func:`hmc_transition` is one
+transition (stepping only), :func:`hmc_run` transitions and records, and
+:func:`hmc_advance` transitions without recording (the tempered transitions of the
+seeding relaxations, :mod:`depi.burnin`).
+
+Kernel state (:class:`State`): eps0, the adaptation counter and the factor of H, built
+at the phase's start by the orchestrator (:func:`depi.burnin.preconditioner`).
 """
+
+from typing import NamedTuple
 
 import numpy as np
 
-from depi.kernels.action import fill_cache, gradient_into, measurement_total, model_total
+from depi._jit import inline
+from depi.kernels.action import gradient_into
 from depi.kernels.banded import solve_lower, solve_upper
-from depi.kernels.common import GAUSSIAN
-from depi.moments import accumulate
+from depi.kernels.common import GAUSSIAN, Schedule
+from depi.kernels.record import record_step
+
+NAME = "hmc"
+TEMPLATES = ("gauss_newton", "energy_gradient", "hmc_workspace", "hmc_start", "hmc_transition", "hmc_adapt",
+             "hmc_run", "hmc_advance")  # fmt: skip
+PRECONDITIONED = True
+#: Runtime estimate (workflow/rules/common.smk): ns per path value and leapfrog step,
+#: from an idle ``benchmarks/bench_ess.py`` (commit 1255bea); times ``hmc_leapfrog``.
+NS_PER_SITE_STEP = 80.0
 
 
-def gauss_newton(path, params, y, mask, reads, Rm, Rf, hdt, kind, ridge, band, border, C):
+class State(NamedTuple):
+    """A gradient kernel's own part of the chain state (HMC and MALA)."""
+
+    step: np.ndarray  # (1,) eps0
+    accepted: np.ndarray  # (1,) int64, accepted since the last adaptation
+    band: np.ndarray  # (N, 2D) factor of the mass matrix (empty until its phase starts)
+    border: np.ndarray  # (N + K, K)
+
+
+DIMS = {"step": ("scalar",), "accepted": ("scalar",), "band": ("site", "band"),
+        "border": ("site_or_parameter", "parameter")}  # fmt: skip
+
+
+def init(problem, settings) -> State:
+    """eps0 = ``hmc_step``; the mass matrix is built when the kernel's phase starts."""
+    return State(np.full(1, float(settings.hmc_step)), np.zeros(1, np.int64), np.zeros((0, 0)), np.zeros((0, 0)))
+
+
+def transition_seconds(settings, sites: int) -> float:
+    """Runtime estimate of one transition over ``sites`` path values."""
+    return sites * settings.hmc_leapfrog * NS_PER_SITE_STEP * 1e-9
+
+
+def schedule(settings, phase) -> Schedule:
+    return Schedule(phase.start, float(phase.beta0), phase.anneal, phase.adapt, settings.hmc_adapt_every,
+                    float(settings.adapt_gain), float(settings.hmc_target_accept))  # fmt: skip
+
+
+def run(kernels, target, settings, sched, path, params, state, rng, s0, n, rec) -> None:
+    """Transitions s0 .. s0 + n - 1 of one phase, in place, ``hmc_leapfrog`` steps each."""
+    kernels.hmc_run(path, params, state, target, sched, settings.hmc_leapfrog, float(settings.hmc_jitter), rng,
+                    s0, n, rec)  # fmt: skip
+
+
+def gauss_newton(path, params, target, ridge, band, border, C):
     """The Gauss-Newton Hessian of A0 at (path, params) in bordered band storage
     (:mod:`depi.kernels.banded`): ``band : (N, 2D)``, ``border : (N + K, K)`` (B in the
     first N rows), ``C : (K, K)``. ``ridge`` is added to the diagonal."""
+    y, mask, reads, Rm, Rf, hdt, kind = target.y, target.mask, target.reads, target.Rm, target.Rf, target.hdt, target.kind
     m1, D = path.shape
     R = reads.shape[1]
     K = params.shape[0]
@@ -104,8 +156,10 @@ def gauss_newton(path, params, y, mask, reads, Rm, Rf, hdt, kind, ridge, band, b
         C[k, k] += ridge
 
 
-def energy_gradient(z, path, params, y, mask, reads, Rm, Rf, hdt, kind, Fc, g, dx, dp, gpath, gparams, gz):
-    """A0 and its gradient ``gz`` at the flat point z (copied into ``path``, ``params``)."""
+def energy_gradient(z, work, target, gz):
+    """A0 and its gradient ``gz`` at the flat point z (through the workspace's path and
+    parameters, :func:`hmc_workspace`)."""
+    path, params, Fc, g, dx, dp, gpath, gparams = work[:8]
     m1, D = path.shape
     K = params.shape[0]
     N = m1 * D
@@ -114,7 +168,8 @@ def energy_gradient(z, path, params, y, mask, reads, Rm, Rf, hdt, kind, Fc, g, d
             path[n, a] = z[n * D + a]
     for k in range(K):
         params[k] = z[N + k]
-    a0 = gradient_into(path, params, y, mask, reads, Rm, Rf, hdt, kind, Fc, g, dx, dp, gpath, gparams)
+    a0 = gradient_into(path, params, target.y, target.mask, target.reads, target.Rm, target.Rf, target.hdt,
+                       target.kind, Fc, g, dx, dp, gpath, gparams)  # fmt: skip
     for n in range(m1):
         for a in range(D):
             gz[n * D + a] = gpath[n, a]
@@ -123,153 +178,126 @@ def energy_gradient(z, path, params, y, mask, reads, Rm, Rf, hdt, kind, Fc, g, d
     return a0
 
 
-def run_hmc(
-    path, params, step, acc_adapt, band, border,
-    y, mask, reads, lo, hi, Rm, Rf, hdt, kind,
-    n_leap, jitter, burnin, adapt_every, adapt_gain, target_accept,
-    thin, end_stride, trace_stride,
-    rng, s0, n_iter,
-    mom_count, mom_mean, mom_m2, mom_m3, mom_m4,
-    samples_path, samples_params, sample_sweep,
-    end_x, end_params, end_sweep,
-    trace_sweep, trace_beta, trace_meas, trace_model, trace_accept, trace_params,
-    snapshot_stride, snap_sweep, snap_path, snap_params,
-    acc_window, cursor,
-):  # fmt: skip
-    """Transitions s0 .. s0 + n_iter - 1; ``path``, ``params``, ``step[0]`` (eps0) and
-    ``acc_adapt[0]`` (accepted since the last adaptation) are updated in place."""
+def hmc_workspace(m1, D, K, R):
+    """Scratch arrays of a gradient kernel: (path, params, Fc, g, dx, dp, gpath, gparams,
+    z, zc, gz, gc, p, v) and the current A0 in a (1,) array."""
+    S = m1 * D + K
+    return (np.empty((m1, D)), np.empty(K), np.empty((m1, D)), np.empty((m1 - 1, D)), np.empty(R), np.empty(K),
+            np.empty((m1, D)), np.empty(K), np.empty(S), np.empty(S), np.empty(S), np.empty(S), np.empty(S),
+            np.empty(S), np.empty(1))  # fmt: skip
+
+
+@inline
+def hmc_start(path, params, target, work):
+    """Load the chain's point into the workspace: zc, its gradient gc and A0."""
     m1, D = path.shape
-    m = m1 - 1
     K = params.shape[0]
     N = m1 * D
-    S = N + K
-    Fc = np.empty((m1, D))
-    g = np.empty((m1 - 1, D))
-    dx = np.empty(reads.shape[1])
-    dp = np.empty(K)
-    gpath = np.empty((m1, D))
-    gparams = np.empty(K)
-    work_path = np.empty((m1, D))
-    work_params = np.empty(K)
-    z = np.empty(S)
-    zc = np.empty(S)
-    gz = np.empty(S)
-    gc = np.empty(S)
-    p = np.empty(S)
-    v = np.empty(S)
+    zc, gc, a_cur = work[9], work[11], work[14]
     for n in range(m1):
         for a in range(D):
             zc[n * D + a] = path[n, a]
     for k in range(K):
         zc[N + k] = params[k]
-    a_cur = energy_gradient(zc, work_path, work_params, y, mask, reads, Rm, Rf, hdt, kind,
-                            Fc, g, dx, dp, gpath, gparams, gc)  # fmt: skip
+    a_cur[0] = energy_gradient(zc, work, target, gc)
 
-    for s in range(s0, s0 + n_iter):
-        eps = step[0] * (1.0 + jitter * (2.0 * rng.random() - 1.0))
-        kinetic0 = 0.0
+
+def hmc_transition(path, params, state, target, n_leap, jitter, rng, work):
+    """One transition from the workspace's current point (``hmc_start``): ``n_leap``
+    leapfrog steps and the Metropolis test; the chain's ``path``, ``params`` get the
+    result. Returns whether it was accepted."""
+    m1, D = path.shape
+    K = params.shape[0]
+    N = m1 * D
+    S = N + K
+    lo, hi = target.lo, target.hi
+    band, border = state.band, state.border
+    z, zc, gz, gc, p, v, a_cur = work[8], work[9], work[10], work[11], work[12], work[13], work[14]
+    eps = state.step[0] * (1.0 + jitter * (2.0 * rng.random() - 1.0))
+    kinetic0 = 0.0
+    for i in range(S):
+        p[i] = rng.standard_normal()
+        kinetic0 += p[i] * p[i]
+    for i in range(S):
+        z[i] = zc[i]
+        v[i] = gc[i]
+    solve_lower(band, border, v)
+    for i in range(S):
+        p[i] -= 0.5 * eps * v[i]
+    a_new = a_cur[0]
+    inside = True
+    for step_i in range(n_leap):
         for i in range(S):
-            p[i] = rng.standard_normal()
-            kinetic0 += p[i] * p[i]
+            v[i] = p[i]
+        solve_upper(band, border, v)
         for i in range(S):
-            z[i] = zc[i]
-            v[i] = gc[i]
+            z[i] += eps * v[i]
+        for k in range(K):
+            if z[N + k] < lo[k] or z[N + k] > hi[k]:
+                inside = False
+        if not inside:
+            break
+        a_new = energy_gradient(z, work, target, gz)
+        for i in range(S):
+            v[i] = gz[i]
         solve_lower(band, border, v)
+        h = eps if step_i < n_leap - 1 else 0.5 * eps
         for i in range(S):
-            p[i] -= 0.5 * eps * v[i]
-        a_new = a_cur
-        inside = True
-        for step_i in range(n_leap):
-            for i in range(S):
-                v[i] = p[i]
-            solve_upper(band, border, v)
-            for i in range(S):
-                z[i] += eps * v[i]
-            for k in range(K):
-                if z[N + k] < lo[k] or z[N + k] > hi[k]:
-                    inside = False
-            if not inside:
-                break
-            a_new = energy_gradient(z, work_path, work_params, y, mask, reads, Rm, Rf, hdt, kind,
-                                    Fc, g, dx, dp, gpath, gparams, gz)  # fmt: skip
-            for i in range(S):
-                v[i] = gz[i]
-            solve_lower(band, border, v)
-            h = eps if step_i < n_leap - 1 else 0.5 * eps
-            for i in range(S):
-                p[i] -= h * v[i]
-        accepted = False
-        if inside:
-            kinetic1 = 0.0
-            for i in range(S):
-                kinetic1 += p[i] * p[i]
-            dH = (a_new + 0.5 * kinetic1) - (a_cur + 0.5 * kinetic0)
-            u = rng.random()
-            if dH <= 0.0 or u < np.exp(-dH):  # a NaN dH fails both tests: rejected
-                accepted = True
-        if accepted:
-            a_cur = a_new
-            for i in range(S):
-                zc[i] = z[i]
-                gc[i] = gz[i]
+            p[i] -= h * v[i]
+    accepted = False
+    if inside:
+        kinetic1 = 0.0
+        for i in range(S):
+            kinetic1 += p[i] * p[i]
+        dH = (a_new + 0.5 * kinetic1) - (a_cur[0] + 0.5 * kinetic0)
+        u = rng.random()
+        if dH <= 0.0 or u < np.exp(-dH):  # a NaN dH fails both tests: rejected
+            accepted = True
+    if accepted:
+        a_cur[0] = a_new
+        for i in range(S):
+            zc[i] = z[i]
+            gc[i] = gz[i]
+    for n in range(m1):
+        for a in range(D):
+            path[n, a] = zc[n * D + a]
+    for k in range(K):
+        params[k] = zc[N + k]
+    return accepted
+
+
+@inline
+def hmc_adapt(state, sched, s, accepted):
+    """In a phase that adapts: count the acceptance, adapt eps0 every ``adapt_every``."""
+    if sched.adapt:
+        state.accepted[0] += 1 if accepted else 0
+        if (s + 1) % sched.adapt_every == 0:
+            rate = state.accepted[0] / sched.adapt_every
+            state.step[0] *= np.exp(sched.adapt_gain * (rate - sched.target_accept))
+            state.accepted[0] = 0
+
+
+def hmc_run(path, params, state, target, sched, n_leap, jitter, rng, s0, n_iter, rec):
+    """Transitions s0 .. s0 + n_iter - 1, recorded: ``path``, ``params``, ``state`` and
+    ``rec`` in place."""
+    m1, D = path.shape
+    work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1])
+    hmc_start(path, params, target, work)
+    acc_window = rec.acc_window
+    for s in range(s0, s0 + n_iter):
+        accepted = hmc_transition(path, params, state, target, n_leap, jitter, rng, work)
         for c in range(3):
             acc_window[2 * c] += 1 if accepted else 0
             acc_window[2 * c + 1] += 1
+        hmc_adapt(state, sched, s, accepted)
+        record_step(rec, s, 1.0, path, params, target, work[2], work[3], False)
 
-        for n in range(m1):
-            for a in range(D):
-                path[n, a] = zc[n * D + a]
-        for k in range(K):
-            params[k] = zc[N + k]
 
-        if s < burnin:
-            acc_adapt[0] += 1 if accepted else 0
-            if (s + 1) % adapt_every == 0:
-                rate = acc_adapt[0] / adapt_every
-                step[0] *= np.exp(adapt_gain * (rate - target_accept))
-                acc_adapt[0] = 0
-        else:
-            r = s - burnin
-            accumulate(zc, mom_count, mom_mean, mom_m2, mom_m3, mom_m4)
-            if r % thin == 0:
-                i = cursor[0]
-                if i >= samples_path.shape[0]:
-                    raise ValueError("run_hmc: sample buffer too small")
-                samples_path[i, :, :] = path
-                samples_params[i, :] = params
-                sample_sweep[i] = s
-                cursor[0] = i + 1
-            if r % end_stride == 0:
-                i = cursor[1]
-                if i >= end_x.shape[0]:
-                    raise ValueError("run_hmc: end-state buffer too small")
-                end_x[i, :] = path[m]
-                end_params[i, :] = params
-                end_sweep[i] = s
-                cursor[1] = i + 1
-
-        if (s + 1) % trace_stride == 0:
-            i = cursor[2]
-            if i >= trace_sweep.shape[0]:
-                raise ValueError("run_hmc: trace buffer too small")
-            fill_cache(path, params, reads, hdt, Fc, g)
-            trace_sweep[i] = s
-            trace_beta[i] = 1.0
-            trace_meas[i] = measurement_total(path, y, mask, Rm, kind)
-            trace_model[i] = model_total(g, Rf)
-            for c in range(3):
-                att = acc_window[2 * c + 1]
-                trace_accept[i, c] = acc_window[2 * c] / att if att > 0 else np.nan
-                acc_window[2 * c] = 0
-                acc_window[2 * c + 1] = 0
-            trace_params[i, :] = params
-            cursor[2] = i + 1
-
-        if snapshot_stride > 0 and (s + 1) % snapshot_stride == 0:
-            i = cursor[3]
-            if i >= snap_sweep.shape[0]:
-                raise ValueError("run_hmc: snapshot buffer too small")
-            snap_sweep[i] = s
-            snap_path[i, :, :] = path
-            snap_params[i, :] = params
-            cursor[3] = i + 1
+def hmc_advance(path, params, state, target, sched, n_leap, jitter, rng, n_iter):
+    """``n_iter`` transitions, not recorded (numbered from 0 for the adaptation)."""
+    m1, D = path.shape
+    work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1])
+    hmc_start(path, params, target, work)
+    for s in range(n_iter):
+        accepted = hmc_transition(path, params, state, target, n_leap, jitter, rng, work)
+        hmc_adapt(state, sched, s, accepted)

@@ -1,4 +1,4 @@
-"""Template kernel: single-site Metropolis sweeps with annealing (see :mod:`depi._jit`).
+"""Kernel: single-site Metropolis sweeps with annealing (templates: see :mod:`depi._jit`).
 
 One sweep visits every path value x_a(n) in order (n outer, a inner), then every
 parameter. A move x_a(n) -> x_a(n) + s_a(n) z, z ~ N(0, 1), changes the action by
@@ -11,27 +11,71 @@ computed from the cached F(x(n)) and g(n) and the new local terms only: touch(a)
 everywhere (it touches every term). Moves leaving a parameter's bounds are rejected
 (uniform prior). Accepted with probability min(1, exp(-dA)).
 
-Sweeps are numbered globally from 0: beta follows :func:`beta_at` during the first
-``anneal_sweeps``, then ``settle_sweeps`` follow at beta = 1; together they are the
-burn-in, during which step sizes adapt every ``adapt_every`` sweeps. Every later sweep is
-recorded (moments), every ``thin``-th recorded sweep stored as a sample, every
-``end_stride``-th its end state x(m) and parameters. All decisions depend on the global
+Sweeps are numbered globally from 0; the phase's :class:`~depi.kernels.common.Schedule`
+gives beta (annealing) and whether step sizes adapt (each site and parameter towards
+``target_accept``, every ``adapt_every`` sweeps). After each sweep the shared recorder
+(:func:`depi.kernels.record.record_step`) records it. All decisions depend on the global
 sweep index only, so splitting a run into calls changes nothing.
 
-Every ``snapshot_stride``-th sweep (0: never) the path and parameters are copied out
-for recordings (viewing how annealing and sampling move the path).
-
-``acc_window`` counts (accepted, attempted) for observed components, unobserved
-components and parameters since the last trace point; ``cursor`` counts the samples,
-end states, trace points and snapshots written into the output buffers.
+Kernel state (:class:`State`): each site's and parameter's proposal step and its
+acceptance count since the last adaptation. ``acc_window`` (in the recorder) counts
+(accepted, attempted) for observed components, unobserved components and parameters.
 """
+
+from typing import NamedTuple
 
 import numpy as np
 
 from depi._jit import inline
-from depi.kernels.action import measurement_total, model_total
-from depi.kernels.common import beta_at, gterm, measurement_site
-from depi.moments import accumulate
+from depi.kernels.action import fill_cache
+from depi.kernels.common import Schedule, beta_at, gterm, measurement_site
+from depi.kernels.record import record_step
+
+NAME = "metropolis"
+TEMPLATES = ("site_commit", "param_delta", "metropolis_run")
+#: Needs a Gauss-Newton mass matrix built at its phase's start (:mod:`depi.burnin`).
+PRECONDITIONED = False
+#: Runtime estimate for cluster jobs (workflow/rules/common.smk): ns per path value and
+#: sweep, from an idle ``benchmarks/bench_sampler.py`` (commit ee26f79).
+NS_PER_SITE_STEP = 55.0
+
+
+class State(NamedTuple):
+    """The Metropolis kernel's own part of the chain state."""
+
+    step_path: np.ndarray  # (m+1, D) proposal standard deviations
+    step_params: np.ndarray  # (K,)
+    accepted_path: np.ndarray  # (m+1, D) int64, accepted since the last adaptation
+    accepted_params: np.ndarray  # (K,) int64
+
+
+#: Dimension names of the state's arrays in a checkpoint (:mod:`depi.storage`).
+DIMS = {"step_path": ("time", "component"), "step_params": ("parameter",),
+        "accepted_path": ("time", "component"), "accepted_params": ("parameter",)}  # fmt: skip
+
+
+def init(problem, settings) -> State:
+    """Every step ``initial_step`` (a parameter's at most its bounds' width), no counts."""
+    shape, K = (problem.m + 1, problem.D), problem.K
+    s = float(settings.initial_step)
+    return State(np.full(shape, s), np.minimum(np.full(K, s), problem.hi - problem.lo),
+                 np.zeros(shape, np.int64), np.zeros(K, np.int64))  # fmt: skip
+
+
+def transition_seconds(settings, sites: int) -> float:
+    """Runtime estimate of one sweep over ``sites`` path values."""
+    return sites * NS_PER_SITE_STEP * 1e-9
+
+
+def schedule(settings, phase) -> Schedule:
+    """The phase's schedule with this kernel's adaptation settings."""
+    return Schedule(phase.start, float(phase.beta0), phase.anneal, phase.adapt, settings.adapt_every,
+                    float(settings.adapt_gain), float(settings.target_accept))  # fmt: skip
+
+
+def run(kernels, target, settings, sched, path, params, state, rng, s0, n, rec) -> None:
+    """Sweeps s0 .. s0 + n - 1 of one phase, in place (the model's compiled kernel)."""
+    kernels.metropolis_run(path, params, state, target, sched, rng, s0, n, rec)
 
 
 @inline
@@ -72,33 +116,29 @@ def param_delta(path, params, g, reads, half_bRf, hdt, k, p_new, Fs, gs):
     return half_bRf * dsq
 
 
-def run_sweeps(
-    path, params, step_path, step_params, acc_path, acc_params,
-    Fc, g, Fs, gs,
-    y, mask, observed, reads, touch, ntouch, lo, hi,
-    Rm, Rf, hdt, kind,
-    beta0, anneal_sweeps, settle_sweeps, adapt_every, adapt_gain, target_accept,
-    thin, end_stride, trace_stride,
-    rng, sweep0, n_sweeps,
-    mom_count, mom_mean, mom_m2, mom_m3, mom_m4, zbuf,
-    samples_path, samples_params, sample_sweep,
-    end_x, end_params, end_sweep,
-    trace_sweep, trace_beta, trace_meas, trace_model, trace_accept, trace_params,
-    snapshot_stride, snap_sweep, snap_path, snap_params,
-    acc_window, cursor,
-):  # fmt: skip
+def metropolis_run(path, params, state, target, sched, rng, s0, n_sweeps, rec):
+    """Sweeps s0 .. s0 + n_sweeps - 1: ``path``, ``params``, ``state`` and ``rec`` in place."""
+    y, mask, observed, reads, touch, ntouch, lo, hi, Rm, Rf, hdt, kind = target
+    step_path, step_params, acc_path, acc_params = state
+    acc_window = rec.acc_window
     m1, D = path.shape
     m = m1 - 1
     K = params.shape[0]
     W = touch.shape[1]
+    Fc = np.empty((m1, D))
+    g = np.empty((m1 - 1, D))
+    Fs = np.empty((m1, D))
+    gs = np.empty((m1 - 1, D))
+    fill_cache(path, params, reads, hdt, Fc, g)
     Fnew = np.empty(W)
     gprev = np.empty(W)
     gnext = np.empty(W)
-    burnin = anneal_sweeps + settle_sweeps
-    nsite = m1 * D
+    adapt_every = sched.adapt_every
+    adapt_gain = sched.adapt_gain
+    target_accept = sched.target_accept
 
-    for s in range(sweep0, sweep0 + n_sweeps):
-        beta = beta_at(s, beta0, anneal_sweeps)
+    for s in range(s0, s0 + n_sweeps):
+        beta = beta_at(s - sched.start, sched.beta0, sched.anneal)
         half_bRf = 0.5 * beta * Rf
 
         for n in range(m1):
@@ -148,64 +188,16 @@ def run_sweeps(
                 acc_params[k] += 1
                 acc_window[4] += 1
 
-        if s < burnin:
-            if (s + 1) % adapt_every == 0:
-                for n in range(m1):
-                    for a in range(D):
-                        rate = acc_path[n, a] / adapt_every
-                        step_path[n, a] *= np.exp(adapt_gain * (rate - target_accept))
-                        acc_path[n, a] = 0
-                for k in range(K):
-                    rate = acc_params[k] / adapt_every
-                    step_params[k] *= np.exp(adapt_gain * (rate - target_accept))
-                    step_params[k] = min(step_params[k], hi[k] - lo[k])
-                    acc_params[k] = 0
-        else:
-            r = s - burnin
+        if sched.adapt and (s + 1) % adapt_every == 0:
             for n in range(m1):
                 for a in range(D):
-                    zbuf[n * D + a] = path[n, a]
+                    rate = acc_path[n, a] / adapt_every
+                    step_path[n, a] *= np.exp(adapt_gain * (rate - target_accept))
+                    acc_path[n, a] = 0
             for k in range(K):
-                zbuf[nsite + k] = params[k]
-            accumulate(zbuf, mom_count, mom_mean, mom_m2, mom_m3, mom_m4)
-            if r % thin == 0:
-                i = cursor[0]
-                if i >= samples_path.shape[0]:
-                    raise ValueError("run_sweeps: sample buffer too small")
-                samples_path[i, :, :] = path
-                samples_params[i, :] = params
-                sample_sweep[i] = s
-                cursor[0] = i + 1
-            if r % end_stride == 0:
-                i = cursor[1]
-                if i >= end_x.shape[0]:
-                    raise ValueError("run_sweeps: end-state buffer too small")
-                end_x[i, :] = path[m]
-                end_params[i, :] = params
-                end_sweep[i] = s
-                cursor[1] = i + 1
+                rate = acc_params[k] / adapt_every
+                step_params[k] *= np.exp(adapt_gain * (rate - target_accept))
+                step_params[k] = min(step_params[k], hi[k] - lo[k])
+                acc_params[k] = 0
 
-        if (s + 1) % trace_stride == 0:
-            i = cursor[2]
-            if i >= trace_sweep.shape[0]:
-                raise ValueError("run_sweeps: trace buffer too small")
-            trace_sweep[i] = s
-            trace_beta[i] = beta
-            trace_meas[i] = measurement_total(path, y, mask, Rm, kind)
-            trace_model[i] = model_total(g, Rf)
-            for c in range(3):
-                att = acc_window[2 * c + 1]
-                trace_accept[i, c] = acc_window[2 * c] / att if att > 0 else np.nan
-                acc_window[2 * c] = 0
-                acc_window[2 * c + 1] = 0
-            trace_params[i, :] = params
-            cursor[2] = i + 1
-
-        if snapshot_stride > 0 and (s + 1) % snapshot_stride == 0:
-            i = cursor[3]
-            if i >= snap_sweep.shape[0]:
-                raise ValueError("run_sweeps: snapshot buffer too small")
-            snap_sweep[i] = s
-            snap_path[i, :, :] = path
-            snap_params[i, :] = params
-            cursor[3] = i + 1
+        record_step(rec, s, beta, path, params, target, Fc, g, True)

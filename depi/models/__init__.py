@@ -2,6 +2,19 @@
 ``lorenz96.py`` and import it here (or from your own code) to register it."""
 
 from depi.models import linear, lorenz96
-from depi.models.base import Model, get_model, register
+from depi.models.base import _REGISTRY, Model, register
 
-__all__ = ["Model", "get_model", "register", "linear", "lorenz96"]
+__all__ = ["Model", "get_model", "known_models", "linear", "lorenz96", "register"]
+
+
+def get_model(name: str) -> Model:
+    """The registered model called ``name``; ``ValueError`` naming the choices if none."""
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise ValueError(f"model: unknown model {name!r}; known: {known_models()}") from None
+
+
+def known_models() -> list[str]:
+    """The names of the registered models, sorted."""
+    return sorted(_REGISTRY)

@@ -29,6 +29,7 @@ from functools import cached_property
 import numpy as np
 
 from depi._jit import source_tag, specialise
+from depi.kernels import TEMPLATES
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,8 +123,6 @@ class Model:
     @cached_property
     def kernels(self) -> types.SimpleNamespace:
         """The action, sampler and integrator kernels compiled for this model."""
-        from depi.kernels import TEMPLATES
-
         module = self.module or sys.modules[self.component.py_func.__module__]
         bindings = {
             "component": self.component,
@@ -145,13 +144,3 @@ def register(model: Model) -> Model:
         raise ValueError(f"model: must be a depi.models.Model, got {model!r}")
     _REGISTRY[model.name] = model
     return model
-
-
-def get_model(name: str) -> Model:
-    """The registered model called ``name``; ``ValueError`` naming the choices if none."""
-    import depi.models  # noqa: F401  (registers the shipped models)
-
-    try:
-        return _REGISTRY[name]
-    except KeyError:
-        raise ValueError(f"model: unknown model {name!r}; known: {sorted(_REGISTRY)}") from None

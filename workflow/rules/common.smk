@@ -8,6 +8,7 @@ from snakemake.utils import validate
 
 from depi import guard, storage
 from depi.config import from_dict
+from depi.schedule import estimated_seconds
 from depi.storage import marker
 
 validate(config, "../schemas/config.schema.yaml")
@@ -122,15 +123,6 @@ def final_outputs():
     return out
 
 
-# Rates measured here: Metropolis about 11,000 sweeps/s for (m+1) D = 1620 sites
-# (benchmarks/bench_sampler.py), 55 ns per site and sweep; HMC about 1,000 transitions/s
-# with 8 leapfrog steps (benchmarks/bench_ess.py), 80 ns per site and leapfrog step;
-# one Rf step of a seeding relaxation about 0.2 s at 1620 sites.
-SECONDS_PER_SITE_SWEEP = 55e-9
-SECONDS_PER_SITE_LEAPFROG = 80e-9
-SECONDS_PER_SITE_RELAX_STEP = 0.2 / 1620
-
-
 def sampling_mem_mb(sweeps, safety=3.0):
     """Python, Numba and zarr (about 500 MB) plus what the job holds: the thinned
     samples, end states and path snapshots of its sweeps, at 8 bytes a value."""
@@ -148,13 +140,7 @@ def chunk_range(k):
 
 
 def sampling_minutes(start, stop, safety=3.0):
-    """Runtime estimate of sweeps [start, stop) of a chain (plus the seeding relaxations
-    when start is 0), from the rates above."""
-    smp = CFG.sampler
-    sites = (CFG.twin.m + 1) * CFG.model.D
-    met = max(0, min(stop, smp.metropolis_sweeps) - start)
-    seconds = met * sites * SECONDS_PER_SITE_SWEEP
-    seconds += (stop - start - met) * sites * smp.hmc_leapfrog * SECONDS_PER_SITE_LEAPFROG
-    if start == 0 and smp.burnin == "relax":
-        seconds += smp.relax_starts * smp.relax_ladder * sites * SECONDS_PER_SITE_RELAX_STEP
+    """Runtime estimate of sweeps [start, stop) of a chain, from each phase's kernel's
+    rate (depi.schedule.estimated_seconds), with a safety factor."""
+    seconds = estimated_seconds(CFG.sampler, (CFG.twin.m + 1) * CFG.model.D, start, stop)
     return max(5, int(safety * seconds / 60) + 5)

@@ -1,0 +1,54 @@
+"""Kernel: preconditioned MALA, the Metropolis-adjusted Langevin algorithm with the
+Gauss-Newton mass matrix of :mod:`depi.kernels.hmc` (templates: see :mod:`depi._jit`).
+
+One transition is one leapfrog step: the Langevin proposal
+
+    z' = z - (eps^2 / 2) H^{-1} dA0/dz + eps L^{-T} xi,   xi ~ N(0, I),   H = L L^T,
+
+accepted with the Metropolis-Hastings test, which for one leapfrog step is exactly the
+HMC energy test, so the transition is :func:`depi.kernels.hmc.hmc_transition` with
+``n_leap = 1`` (a MALA chain equals an HMC chain with ``hmc_leapfrog: 1``, tested).
+It shares the HMC settings (``hmc_warmup``, ``hmc_step``, ``hmc_jitter``,
+``hmc_adapt_every``, ``hmc_target_accept``) except ``hmc_leapfrog`` (which still sets
+the seeding relaxations' tempered HMC transitions, :mod:`depi.burnin`), and has its own
+state (its own step and mass matrix) under its own name in the chain state and the
+checkpoint. A transition costs one gradient where HMC's costs ``hmc_leapfrog``; the
+diffusive moves need more of them for the same distance.
+"""
+
+from depi.kernels.hmc import DIMS, State, hmc_adapt, hmc_start, hmc_transition, hmc_workspace, init, schedule
+from depi.kernels.record import record_step
+
+NAME = "mala"
+TEMPLATES = ("mala_run",)
+PRECONDITIONED = True
+#: Runtime estimate (workflow/rules/common.smk): one leapfrog step per transition at
+#: the HMC kernel's cost per step.
+NS_PER_SITE_STEP = 80.0
+
+__all__ = ["DIMS", "NAME", "NS_PER_SITE_STEP", "PRECONDITIONED", "TEMPLATES", "State", "init", "run", "schedule", "transition_seconds"]
+
+
+def transition_seconds(settings, sites: int) -> float:
+    """Runtime estimate of one transition (one leapfrog step) over ``sites`` path values."""
+    return sites * NS_PER_SITE_STEP * 1e-9
+
+
+def run(kernels, target, settings, sched, path, params, state, rng, s0, n, rec) -> None:
+    """Transitions s0 .. s0 + n - 1 of one phase, in place."""
+    kernels.mala_run(path, params, state, target, sched, float(settings.hmc_jitter), rng, s0, n, rec)
+
+
+def mala_run(path, params, state, target, sched, jitter, rng, s0, n_iter, rec):
+    """Transitions s0 .. s0 + n_iter - 1, recorded, in place."""
+    m1, D = path.shape
+    work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1])
+    hmc_start(path, params, target, work)
+    acc_window = rec.acc_window
+    for s in range(s0, s0 + n_iter):
+        accepted = hmc_transition(path, params, state, target, 1, jitter, rng, work)
+        for c in range(3):
+            acc_window[2 * c] += 1 if accepted else 0
+            acc_window[2 * c + 1] += 1
+        hmc_adapt(state, sched, s, accepted)
+        record_step(rec, s, 1.0, path, params, target, work[2], work[3], False)

@@ -1,0 +1,215 @@
+"""The sampler's settings and its schedule: the phases a chain goes through, computed once.
+
+A chain's sweeps (or transitions; numbered globally from 0) fall into phases
+(:func:`phases`), each run by one kernel of :data:`depi.kernels.KERNELS`:
+
+==========================  ==========  ========================================  =======
+phase                       kernel      when                                      adapts
+==========================  ==========  ========================================  =======
+annealing                   metropolis  ``burnin: paper``: ``anneal_sweeps``,       yes
+                                        beta0 -> 1 (:func:`beta_at`)
+settling at beta = 1        metropolis  ``burnin: paper``: ``settle_sweeps``;      yes
+                                        ``relax`` with kernel metropolis too
+warm-up                     the kernel  gradient kernels: ``hmc_warmup``           yes
+recording                   the kernel  from :attr:`SamplerSettings.burnin_sweeps`  no
+==========================  ==========  ========================================  =======
+
+Empty phases are left out. The sampler (:func:`depi.sampler.sample`) walks them;
+the cluster runtime estimates (``workflow/rules/common.smk``) price them; checkpoint
+attributes report beta from them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from depi.kernels import KERNELS
+from depi.kernels.common import beta_at
+from depi.problem import is_number
+
+BURNINS = ("paper", "relax")
+#: Runtime estimate of one beta step of a seeding relaxation per path value (about 0.2 s
+#: at 1,620 values, a generous budget: ``benchmarks/bench_seeding.py`` measures less).
+RELAX_SECONDS_PER_SITE_STEP = 0.2 / 1620
+
+
+@dataclass(frozen=True)
+class Phase:
+    """Sweeps [start, stop) run by ``kernel`` (``stop`` None: the recording, open-ended).
+
+    beta = :func:`beta_at` (s - start, beta0, anneal) (``anneal`` = 0: beta = 1); step
+    sizes adapt in phases with ``adapt``; sweeps of the recording phase are recorded.
+    """
+
+    name: str
+    kernel: str
+    start: int
+    stop: int | None
+    adapt: bool
+    beta0: float = 1.0
+    anneal: int = 0
+
+    @property
+    def records(self) -> bool:
+        return self.stop is None
+
+    def beta(self, sweep: int) -> float:
+        return float(beta_at(sweep - self.start, float(self.beta0), self.anneal))
+
+
+@dataclass(frozen=True)
+class SamplerSettings:
+    """Schedule and recording settings of a chain (defaults: the paper's schedule).
+
+    Attributes
+    ----------
+    beta0 : float
+        Annealing starts with Rf -> beta0 Rf, in (0, 1].
+    anneal_sweeps : int
+        Sweeps over which beta grows geometrically from beta0 to 1.
+    settle_sweeps : int
+        Sweeps at beta = 1 after annealing, before recording.
+    thin : int
+        Every ``thin``-th recorded sweep is stored as a sample (diagnostics).
+    end_stride : int
+        Every ``end_stride``-th recorded sweep's x(m) and parameters are stored (forecasts).
+    trace_stride : int
+        The action, acceptance and parameters are traced every ``trace_stride`` sweeps.
+    adapt_every : int
+        During burn-in, step sizes adapt every ``adapt_every`` sweeps, each site towards
+        ``target_accept`` with log-step gain ``adapt_gain``. Frozen afterwards.
+    initial_step : float
+        Initial proposal standard deviation of every path value and parameter.
+    kernel : {"metropolis", "hmc", "mala"}
+        The transition kernel after burn-in (:data:`depi.kernels.KERNELS`): the paper's
+        single-site Metropolis sweeps, Gauss-Newton-preconditioned HMC
+        (:mod:`depi.kernels.hmc`) or MALA (:mod:`depi.kernels.mala`, one leapfrog step,
+        the HMC settings but ``hmc_leapfrog``); one transition counts as one "sweep" in
+        all counters.
+    burnin : {"paper", "relax"}
+        ``paper``: Metropolis annealing (``anneal_sweeps``) then ``settle_sweeps``.
+        ``relax``: start from the lowest of ``relax_starts`` annealed relaxations of A0
+        from random paths (:mod:`depi.burnin`: ``relax_ladder`` steps of beta from beta0
+        to 1, ``relax_transitions`` HMC transitions at each, then L-BFGS-B to |grad| <
+        ``relax_gtol``), then ``settle_sweeps`` Metropolis sweeps at beta = 1 (kernel
+        metropolis) or nothing (kernels hmc, mala).
+    hmc_warmup : int
+        HMC (or MALA) transitions at the end of burn-in, adapting the leapfrog step every
+        ``hmc_adapt_every`` towards acceptance ``hmc_target_accept``.
+    hmc_leapfrog, hmc_step, hmc_jitter : int, float, float
+        Leapfrog steps per transition, initial step, relative jitter of the step.
+    """
+
+    beta0: float = 0.01
+    anneal_sweeps: int = 200_000
+    settle_sweeps: int = 100_000
+    thin: int = 500
+    end_stride: int = 100
+    trace_stride: int = 100
+    adapt_every: int = 100
+    adapt_gain: float = 1.0
+    target_accept: float = 0.4
+    initial_step: float = 0.5
+    kernel: str = "metropolis"
+    burnin: str = "paper"
+    relax_starts: int = 8
+    relax_ladder: int = 20
+    relax_transitions: int = 50
+    relax_gtol: float = 0.1
+    hmc_warmup: int = 1000
+    hmc_leapfrog: int = 8
+    hmc_step: float = 0.2
+    hmc_jitter: float = 0.2
+    hmc_adapt_every: int = 20
+    hmc_target_accept: float = 0.8
+
+    def __post_init__(self):
+        if not isinstance(self.kernel, str) or self.kernel not in KERNELS:
+            raise ValueError(f"kernel: must be one of {list(KERNELS)}, got {self.kernel!r}")
+        if not isinstance(self.burnin, str) or self.burnin not in BURNINS:
+            raise ValueError(f"burnin: must be one of {list(BURNINS)}, got {self.burnin!r}")
+        for name in ("relax_starts", "relax_ladder", "hmc_leapfrog", "hmc_adapt_every"):
+            _check_int(name, getattr(self, name), 1)
+        _check_int("hmc_warmup", self.hmc_warmup, 0)
+        _check_int("relax_transitions", self.relax_transitions, 0)
+        if not (is_number(self.hmc_target_accept) and 0.0 < self.hmc_target_accept < 1.0):
+            raise ValueError(f"hmc_target_accept: must be in (0, 1), got {self.hmc_target_accept!r}")
+        if not (is_number(self.hmc_jitter) and 0.0 <= self.hmc_jitter < 1.0):
+            raise ValueError(f"hmc_jitter: must be in [0, 1), got {self.hmc_jitter!r}")
+        if not (is_number(self.beta0) and 0.0 < self.beta0 <= 1.0):
+            raise ValueError(f"beta0: must be in (0, 1], got {self.beta0!r}")
+        for name in ("anneal_sweeps", "settle_sweeps"):
+            _check_int(name, getattr(self, name), 0)
+        for name in ("thin", "end_stride", "trace_stride", "adapt_every"):
+            _check_int(name, getattr(self, name), 1)
+        if not (is_number(self.target_accept) and 0.0 < self.target_accept < 1.0):
+            raise ValueError(f"target_accept: must be in (0, 1), got {self.target_accept!r}")
+        for name in ("adapt_gain", "initial_step", "relax_gtol", "hmc_step"):
+            v = getattr(self, name)
+            if not (is_number(v) and np.isfinite(v) and v > 0):
+                raise ValueError(f"{name}: must be a positive number, got {v!r}")
+
+    @property
+    def burnin_sweeps(self) -> int:
+        """Sweeps before recording starts (the burn-in's phases)."""
+        return phases(self)[-1].start
+
+    def phase_at(self, sweep: int) -> Phase:
+        """The phase sweep ``sweep`` (0-based) belongs to."""
+        return next(p for p in phases(self) if p.stop is None or sweep < p.stop)
+
+    def beta(self, sweep: int) -> float:
+        """beta at a 0-based sweep index."""
+        return self.phase_at(sweep).beta(sweep)
+
+    def recorded_between(self, start: int, stop: int, stride: int) -> int:
+        """How many sweeps in [start, stop) are recorded sweeps r with r % stride == 0."""
+        burnin = self.burnin_sweeps
+        r0 = max(start, burnin) - burnin
+        r1 = stop - burnin
+        if r1 <= r0:
+            return 0
+        return -(-r1 // stride) - (-(-r0 // stride))
+
+
+def estimated_seconds(settings: SamplerSettings, sites: int, start: int, stop: int) -> float:
+    """Runtime estimate of sweeps [start, stop) of a chain over ``sites`` path values
+    (plus the seeding relaxations when start is 0), from each kernel's rate."""
+    seconds = 0.0
+    for p in phases(settings):
+        n = max(0, min(stop, stop if p.stop is None else p.stop) - max(start, p.start))
+        seconds += n * KERNELS[p.kernel].transition_seconds(settings, sites)
+    if start == 0 and settings.burnin == "relax":
+        seconds += settings.relax_starts * settings.relax_ladder * sites * RELAX_SECONDS_PER_SITE_STEP
+    return seconds
+
+
+def phases(settings: SamplerSettings) -> list[Phase]:
+    """The chain's phases in order (see the module doc); the last one records."""
+    out, t = [], 0
+
+    def add(name, kernel, n, **kw):
+        nonlocal t
+        if n > 0:
+            out.append(Phase(name, kernel, t, t + n, True, **kw))
+            t += n
+
+    s = settings
+    if s.burnin == "paper":
+        add("annealing", "metropolis", s.anneal_sweeps, beta0=float(s.beta0), anneal=s.anneal_sweeps)
+        add("settling", "metropolis", s.settle_sweeps)
+    elif s.kernel == "metropolis":
+        add("settling", "metropolis", s.settle_sweeps)
+    if KERNELS[s.kernel].PRECONDITIONED:
+        add("warm-up", s.kernel, s.hmc_warmup)
+    out.append(Phase("recording", s.kernel, t, None, False))
+    return out
+
+
+def _check_int(name, value, minimum):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name}: must be an integer >= {minimum}, got {value!r}")
+
+

@@ -1,0 +1,47 @@
+"""The schedule: the phases every burn-in and kernel goes through, computed once."""
+
+import pytest
+
+from depi.kernels import KERNELS
+from depi.schedule import SamplerSettings, estimated_seconds, phases
+
+
+def table(settings):
+    return [(p.name, p.kernel, p.start, p.stop, p.adapt) for p in phases(settings)]
+
+
+def test_phases_of_every_burnin_and_kernel():
+    common = dict(anneal_sweeps=30, settle_sweeps=20, hmc_warmup=10)
+    assert table(SamplerSettings(**common)) == [
+        ("annealing", "metropolis", 0, 30, True), ("settling", "metropolis", 30, 50, True),
+        ("recording", "metropolis", 50, None, False)]  # fmt: skip
+    for k in ("hmc", "mala"):
+        assert table(SamplerSettings(kernel=k, **common)) == [
+            ("annealing", "metropolis", 0, 30, True), ("settling", "metropolis", 30, 50, True),
+            ("warm-up", k, 50, 60, True), ("recording", k, 60, None, False)]  # fmt: skip
+        assert table(SamplerSettings(kernel=k, burnin="relax", **common)) == [
+            ("warm-up", k, 0, 10, True), ("recording", k, 10, None, False)]  # fmt: skip
+    assert table(SamplerSettings(burnin="relax", **common)) == [
+        ("settling", "metropolis", 0, 20, True), ("recording", "metropolis", 20, None, False)]  # fmt: skip
+    # Empty phases are left out; burnin_sweeps is where recording starts.
+    s = SamplerSettings(kernel="hmc", anneal_sweeps=0, settle_sweeps=0, hmc_warmup=0)
+    assert table(s) == [("recording", "hmc", 0, None, False)] and s.burnin_sweeps == 0
+
+
+def test_beta_follows_the_phases():
+    s = SamplerSettings(kernel="hmc", beta0=0.01, anneal_sweeps=101, settle_sweeps=10, hmc_warmup=5)
+    assert s.beta(0) == pytest.approx(0.01) and s.beta(50) == pytest.approx(0.1)
+    assert [s.beta(i) for i in (100, 101, 110, 111, 115, 10**6)] == [1.0] * 6
+    assert s.phase_at(111).name == "warm-up" and s.phase_at(116).name == "recording"
+
+
+def test_runtime_estimate_prices_each_phase_by_its_kernel():
+    s = SamplerSettings(kernel="hmc", anneal_sweeps=100, settle_sweeps=50, hmc_warmup=10, hmc_leapfrog=4)
+    met = KERNELS["metropolis"].transition_seconds(s, 1000)
+    hmc = KERNELS["hmc"].transition_seconds(s, 1000)
+    assert hmc == pytest.approx(4 * KERNELS["mala"].transition_seconds(s, 1000))
+    assert estimated_seconds(s, 1000, 0, 150) == pytest.approx(150 * met)
+    assert estimated_seconds(s, 1000, 140, 200) == pytest.approx(10 * met + 50 * hmc)
+    # Recorded Metropolis sweeps cost Metropolis sweeps (not leapfrog steps).
+    m = SamplerSettings(anneal_sweeps=10, settle_sweeps=0)
+    assert estimated_seconds(m, 1000, 10, 1010) == pytest.approx(1000 * met)
