@@ -1,7 +1,9 @@
 """Experiment configuration: YAML -> frozen dataclasses, with errors naming the bad key.
 
-The same field names are used in YAML, in code and in zarr attributes. Defaults are the
-paper's main experiment (``config/config.yaml`` writes them all out).
+The same field names are used in YAML, in code and in zarr attributes. The defaults here
+are the only ones: the paper's main experiment and protocol (``config/paper-protocol.yaml``
+writes them out; ``config/config.yaml`` samples the same posterior by depi's default). The
+Snakemake schema repeats them, and ``tests/test_defaults.py`` keeps it equal to these.
 """
 
 from __future__ import annotations

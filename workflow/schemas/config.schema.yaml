@@ -1,7 +1,9 @@
 $schema: "https://json-schema.org/draft/2020-12/schema"
 description: >
-  depi experiment configuration. Defaults are the paper's main experiment
-  (config/config.yaml writes them all out).
+  depi experiment configuration. The defaults are those of depi.config's dataclasses
+  (the paper's main experiment and protocol; tests/test_defaults.py keeps the two equal).
+  config/paper-protocol.yaml writes them out; config/config.yaml samples the same
+  posterior by depi's default.
 type: object
 additionalProperties: false
 properties:
@@ -25,6 +27,7 @@ properties:
     description: >
       an earlier experiment (results/<name>/summary.json) whose RK4 forecast error the
       summary reports beside this one's (for sampling through the prediction window)
+    default: null
   model:
     type: object
     additionalProperties: false
@@ -33,8 +36,9 @@ properties:
       name: {type: string, enum: [lorenz96, linear], default: lorenz96}
       D: {type: integer, minimum: 3, default: 20, description: state dimension}
       bounds:
-        type: object
-        description: uniform prior support per parameter name, [low, high]
+        type: [object, "null"]
+        description: uniform prior support per parameter name, [low, high]; parameters not named (or null) keep the model's own
+        default: null
         additionalProperties:
           type: array
           items: {type: number}
@@ -65,7 +69,8 @@ properties:
       obs_until:
         type: [integer, "null"]
         minimum: 0
-        description: last n with observations (default m); later times are sampled without data
+        description: last n with observations (null, the default, is m); later times are sampled without data
+        default: null
       seed: {type: integer, minimum: 0, default: 2026}
   action:
     type: object
@@ -144,6 +149,10 @@ properties:
       observed_sets:
         type: object
         description: observed components for each L (keys are L as strings)
+        default:
+          "6": [0, 3, 7, 10, 13, 17]
+          "8": [0, 3, 5, 8, 10, 13, 15, 18]
+          "10": [0, 2, 4, 6, 8, 10, 12, 14, 16, 18]
         additionalProperties:
           type: array
           items: {type: integer, minimum: 0}
