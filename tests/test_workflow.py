@@ -323,6 +323,21 @@ def test_default_config_is_the_papers():
     assert (proto.sampler.anneal_sweeps, proto.sampler.settle_sweeps, proto.run.record_sweeps) == (
         200_000, 100_000, 1_200_000)
     assert cfg.twin.m_pred * cfg.twin.dt == pytest.approx(2.0) and cfg.run.chains == proto.run.chains == 4
+    # Every value config.yaml writes out is the default (model.bounds: the model's own, written
+    # out) but these: depi's way of sampling (its header, README: Sampling), recorded shorter.
+    departures = {"sampler.kernel", "sampler.burnin", "sampler.relax_starts", "sampler.thin", "sampler.end_stride",
+                  "sampler.trace_stride", "run.record_sweeps", "recording.path_every", "recording.moments_every"}
+    differ = set()
+    for section, values in yaml.safe_load((ROOT / "config/config.yaml").read_text()).items():
+        if not isinstance(values, dict):
+            differ |= {section} if getattr(cfg, section) != getattr(defaults, section) else set()
+            continue
+        for key in values:
+            ours, default = getattr(getattr(cfg, section), key), getattr(getattr(defaults, section), key)
+            if (section, key) == ("model", "bounds"):
+                ours, default = cfg.model.param_bounds, defaults.model.param_bounds
+            differ |= {f"{section}.{key}"} if ours != default else set()
+    assert differ == departures
 
 
 def test_depi_config_names_bad_keys():
