@@ -117,3 +117,22 @@ def test_the_schema_fills_in_the_dataclass_defaults():
     config = {}
     validate(config, str(ROOT / "workflow/schemas/config.schema.yaml"))
     assert from_dict(config) == ExperimentConfig()
+
+
+def _choices() -> dict[str, tuple[str, ...]]:
+    """The values depi accepts for each key with a fixed set of choices, from the code."""
+    import depi.models  # noqa: F401  (registers the shipped models)
+    from depi.config import MODES
+    from depi.kernels.common import MEASUREMENTS
+    from depi.models.base import _REGISTRY
+    from depi.sampler import BURNINS, KERNELS
+
+    return {"mode": tuple(MODES), "model.name": tuple(_REGISTRY), "action.measurement": tuple(MEASUREMENTS),
+            "sampler.kernel": tuple(KERNELS), "sampler.burnin": tuple(BURNINS),
+            "landscape.method": ("flow", "lbfgs")}  # fmt: skip
+
+
+def test_schema_enums_are_the_codes_choices():
+    for key, f, prop in walk():
+        if prop is not None and "enum" in prop:
+            assert sorted(prop["enum"]) == sorted(_choices()[key]), key
