@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import pytest
 import yaml
 
 from depi.config import ExperimentConfig, from_dict
@@ -119,20 +120,48 @@ def test_the_schema_fills_in_the_dataclass_defaults():
     assert from_dict(config) == ExperimentConfig()
 
 
+def _kernels() -> tuple[str, ...]:
+    try:
+        from depi.kernels import KERNELS  # the kernel registry
+    except ImportError:
+        from depi.sampler import KERNELS
+    return tuple(KERNELS)
+
+
 def _choices() -> dict[str, tuple[str, ...]]:
     """The values depi accepts for each key with a fixed set of choices, from the code."""
     import depi.models  # noqa: F401  (registers the shipped models)
     from depi.config import MODES
     from depi.kernels.common import MEASUREMENTS
     from depi.models.base import _REGISTRY
-    from depi.sampler import BURNINS, KERNELS
+    from depi.sampler import BURNINS
 
     return {"mode": tuple(MODES), "model.name": tuple(_REGISTRY), "action.measurement": tuple(MEASUREMENTS),
-            "sampler.kernel": tuple(KERNELS), "sampler.burnin": tuple(BURNINS),
+            "sampler.kernel": _kernels(), "sampler.burnin": tuple(BURNINS),
             "landscape.method": ("flow", "lbfgs")}  # fmt: skip
+
+
+# Keys whose choices only the code knows: the schema has no enum to drift from it.
+LEFT_TO_THE_CODE = ("sampler.kernel",)
 
 
 def test_schema_enums_are_the_codes_choices():
     for key, f, prop in walk():
         if prop is not None and "enum" in prop:
             assert sorted(prop["enum"]) == sorted(_choices()[key]), key
+
+
+def test_schema_leaves_the_choices_to_the_code():
+    props = {key: prop for key, f, prop in walk()}
+    for key in LEFT_TO_THE_CODE:
+        assert props[key].get("type") == "string" and "enum" not in props[key], key
+
+
+@pytest.mark.parametrize("key", LEFT_TO_THE_CODE)
+def test_an_unknown_choice_is_refused_naming_the_choices(key):
+    choices = _choices()[key]
+    with pytest.raises(ValueError) as info:
+        loaded(key, "no-such-choice")
+    message = str(info.value)
+    assert message.startswith(f"{key}: ") and "'no-such-choice'" in message, message
+    assert all(choice in message for choice in choices), message

@@ -95,7 +95,12 @@ properties:
       adapt_gain: {type: number, exclusiveMinimum: 0, default: 1.0}
       target_accept: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.4}
       initial_step: {type: number, exclusiveMinimum: 0, default: 0.5}
-      kernel: {enum: [metropolis, hmc], default: metropolis, description: "transition kernel after burn-in (config.yaml: hmc)"}
+      kernel:
+        type: string
+        default: metropolis
+        description: >
+          transition kernel after burn-in (config.yaml: hmc); one of depi's kernels, which
+          depi.config checks (no enum here to drift from the code's registry)
       burnin: {enum: [paper, relax], default: paper, description: "paper annealing, or seeding from relaxations (config.yaml: relax)"}
       relax_starts: {type: integer, minimum: 1, default: 8}
       relax_ladder: {type: integer, minimum: 1, default: 20, description: Rf-annealing steps of each relaxation}
