@@ -281,8 +281,8 @@ class LandscapeConfig:
         _int("batches", self.batches, 1, MAX_BATCHES, " (batch files are numbered with three digits)")
         if not self.batches <= self.starts:
             raise ValueError(f"batches: need 1 <= batches <= starts, got {self.batches} and {self.starts}")
-        if not isinstance(self.method, str) or self.method not in ("flow", "lbfgs"):
-            raise ValueError(f"method: must be 'flow' or 'lbfgs', got {self.method!r}")
+        if not isinstance(self.method, str) or self.method not in LANDSCAPE_METHODS:
+            raise ValueError(f"method: must be one of {list(LANDSCAPE_METHODS)}, got {self.method!r}")
         _positive("gtol", self.gtol)
         _int("seed", self.seed, 0)
         _positive("action_atol", self.action_atol)
@@ -389,6 +389,7 @@ class ExperimentConfig:
 
 
 MODES = ("sampling", "landscape", "seeds")
+LANDSCAPE_METHODS = ("flow", "lbfgs")  # depi.relax.relax's methods
 
 
 _SECTIONS = {

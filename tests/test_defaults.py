@@ -131,28 +131,24 @@ def _kernels() -> tuple[str, ...]:
 def _choices() -> dict[str, tuple[str, ...]]:
     """The values depi accepts for each key with a fixed set of choices, from the code."""
     import depi.models  # noqa: F401  (registers the shipped models)
-    from depi.config import MODES
+    from depi.config import LANDSCAPE_METHODS, MODES
     from depi.kernels.common import MEASUREMENTS
     from depi.models.base import _REGISTRY
     from depi.sampler import BURNINS
 
     return {"mode": tuple(MODES), "model.name": tuple(_REGISTRY), "action.measurement": tuple(MEASUREMENTS),
             "sampler.kernel": _kernels(), "sampler.burnin": tuple(BURNINS),
-            "landscape.method": ("flow", "lbfgs")}  # fmt: skip
+            "landscape.method": tuple(LANDSCAPE_METHODS)}  # fmt: skip
 
 
 # Keys whose choices only the code knows: the schema has no enum to drift from it.
-LEFT_TO_THE_CODE = ("sampler.kernel",)
-
-
-def test_schema_enums_are_the_codes_choices():
-    for key, f, prop in walk():
-        if prop is not None and "enum" in prop:
-            assert sorted(prop["enum"]) == sorted(_choices()[key]), key
+LEFT_TO_THE_CODE = ("mode", "model.name", "action.measurement", "sampler.kernel", "sampler.burnin",
+                    "landscape.method")  # fmt: skip
 
 
 def test_schema_leaves_the_choices_to_the_code():
     props = {key: prop for key, f, prop in walk()}
+    assert sorted(LEFT_TO_THE_CODE) == sorted(_choices())
     for key in LEFT_TO_THE_CODE:
         assert props[key].get("type") == "string" and "enum" not in props[key], key
 

@@ -402,8 +402,10 @@ def test_schema_names_and_limits(patch, ok):
         ({"model": {"D": 3}}, "model.D: lorenz96 needs D >= 4, got 3"),
         ({"figures": {"components": [0, 25]}}, "figures.components: component 25 is outside 0..19"),
         ({"action": {"Rf": NAN}}, "action.Rf: must be a finite number, got nan"),
-        # The schema leaves the kernel's choices to depi (tests/test_defaults.py).
+        # The schema leaves the choices of a kernel, a measurement, ... to depi (tests/test_defaults.py).
         ({"sampler": {"kernel": "nuts"}}, "sampler.kernel: must be one of"),
+        ({"action": {"measurement": "cauchy"}},
+         "action.measurement: must be one of ['gaussian', 'lorentzian'], got 'cauchy'"),
     ],
 )
 def test_workflow_refuses_at_start(tmp_path, patch, needle):

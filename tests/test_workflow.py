@@ -287,7 +287,6 @@ def test_changed_config_refuses_to_continue_old_chain(tmp_path):
         ({"action": {"Rm": "eight"}}, "Rm"),
         ({"run": {"chains": 0}}, "chains"),
         ({"color": "red"}, "color"),
-        ({"action": {"measurement": "cauchy"}}, "measurement"),
         ({"experiment": ".."}, "'..' does not match"),
         ({"experiment": "."}, "'.' does not match"),
         ({"compare_with": "../paper"}, "'../paper' does not match"),

@@ -16,11 +16,11 @@ properties:
     default: paper
   mode:
     type: string
-    enum: [sampling, landscape, seeds]
     default: sampling
     description: >
       sample the path integral, map the action landscape by relaxations (Figure 1), or
-      sample it for each of an ensemble of twin data sets (seeds)
+      sample it for each of an ensemble of twin data sets (seeds); depi.config checks the
+      choices here and below (no enums in this schema to drift from the code)
   compare_with:
     type: [string, "null"]
     pattern: "^[A-Za-z0-9_-]+(\\.[A-Za-z0-9_-]+)*$"
@@ -33,7 +33,7 @@ properties:
     additionalProperties: false
     default: {}
     properties:
-      name: {type: string, enum: [lorenz96, linear], default: lorenz96}
+      name: {type: string, default: lorenz96, description: a registered model (depi.models)}
       D: {type: integer, minimum: 3, default: 20, description: state dimension}
       bounds:
         type: [object, "null"]
@@ -79,7 +79,7 @@ properties:
     properties:
       Rm: {type: number, exclusiveMinimum: 0, default: 8.0}
       Rf: {type: number, exclusiveMinimum: 0, default: 100.0}
-      measurement: {type: string, enum: [gaussian, lorentzian], default: gaussian}
+      measurement: {type: string, default: gaussian, description: the measurement error's distribution}
   sampler:
     type: object
     additionalProperties: false
@@ -101,7 +101,7 @@ properties:
         description: >
           transition kernel after burn-in (config.yaml: hmc); one of depi's kernels, which
           depi.config checks (no enum here to drift from the code's registry)
-      burnin: {enum: [paper, relax], default: paper, description: "paper annealing, or seeding from relaxations (config.yaml: relax)"}
+      burnin: {type: string, default: paper, description: "paper annealing, or seeding from relaxations (config.yaml: relax)"}
       relax_starts: {type: integer, minimum: 1, default: 8}
       relax_ladder: {type: integer, minimum: 1, default: 20, description: Rf-annealing steps of each relaxation}
       relax_transitions: {type: integer, minimum: 0, default: 50, description: "HMC transitions at each step (0: L-BFGS-B at each)"}
@@ -171,7 +171,7 @@ properties:
         default: [100.0, 500.0]
       starts: {type: integer, minimum: 1, default: 100, description: random starts per (L, Rf)}
       batches: {type: integer, minimum: 1, maximum: 999, default: 10, description: jobs per (L, Rf)}
-      method: {type: string, enum: [flow, lbfgs], default: flow}
+      method: {type: string, default: flow, description: "relaxation by gradient flow, or L-BFGS-B"}
       gtol: {type: number, exclusiveMinimum: 0, default: 0.001, description: stop when the gradient norm is below}
       seed: {type: integer, minimum: 0, default: 7}
       action_atol: {type: number, exclusiveMinimum: 0, default: 0.01, description: final actions closer are one minimum}
