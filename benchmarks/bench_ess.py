@@ -217,7 +217,7 @@ def main(argv=None):
     model = get_model(cfg.model.name)
     data = make_twin(model, cfg.model.D, [t.params[n] for n in model.param_names], dt=t.dt, m=t.m, m_pred=0,
                      spinup_steps=t.spinup_steps, sigma=t.sigma, observed=t.observed, obs_stride=t.obs_stride,
-                     seed=t.seed)  # fmt: skip
+                     seed=t.seed, obs_until=t.obs_until)  # fmt: skip
     problem = make_problem(cfg, data)
     start = seed_by_relaxation(problem, cfg.sampler, np.random.default_rng(0))[:2]
     print(f"start: relaxed path, A0 = {problem.action(*start):.2f}, f = {start[1][0]:.3f}", flush=True)

@@ -40,7 +40,7 @@ def main() -> None:
     model = get_model(cfg.model.name)
     data = make_twin(model, cfg.model.D, [t.params[n] for n in model.param_names], dt=t.dt, m=t.m, m_pred=0,
                      spinup_steps=t.spinup_steps, sigma=t.sigma, observed=t.observed, obs_stride=t.obs_stride,
-                     seed=t.seed)  # fmt: skip
+                     seed=t.seed, obs_until=t.obs_until)  # fmt: skip
     problem = make_problem(cfg, data)
     grad = jax.grad(jax_potential(problem))
     z0 = {"x": jnp.asarray(data.truth[: t.m + 1]), "f": jnp.asarray(8.17)}

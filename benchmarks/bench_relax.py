@@ -12,10 +12,10 @@ import json
 
 import numpy as np
 
-from depi.problem import random_start
-from depi.relax import relax
+from depi.config import TwinConfig
 from depi.models import get_model
-from depi.problem import Problem
+from depi.problem import Problem, random_start
+from depi.relax import relax
 from depi.twin import make_twin
 
 
@@ -24,7 +24,10 @@ def main():
     ap.add_argument("--starts", type=int, default=10)
     args = ap.parse_args()
     model = get_model("lorenz96")
-    twin = make_twin(model, 20, [8.17], m=80, m_pred=0, seed=2026)
+    paper = TwinConfig()  # the paper's twin, without the prediction window
+    twin = make_twin(model, 20, [paper.params["f"]], dt=paper.dt, m=paper.m, m_pred=0,
+                     spinup_steps=paper.spinup_steps, sigma=paper.sigma, observed=paper.observed,
+                     obs_stride=paper.obs_stride, seed=paper.seed, obs_until=None)  # fmt: skip
     out = {}
     for Rf in (100.0, 500.0):
         problem = Problem(model, twin.obs, Rm=50.0, Rf=Rf)

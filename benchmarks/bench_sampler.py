@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 
+from depi.config import TwinConfig
 from depi.models import get_model
 from depi.problem import Problem
 from depi.sampler import SamplerSettings, init_state, sample
@@ -29,7 +30,10 @@ def observed_set(D):
 
 def bench(D, scale, m=80):
     model = get_model("lorenz96")
-    twin = make_twin(model, D, [8.17], m=m, m_pred=0, observed=observed_set(D), seed=1)
+    paper = TwinConfig()
+    twin = make_twin(model, D, [8.17], dt=paper.dt, m=m, m_pred=0, spinup_steps=paper.spinup_steps,
+                     sigma=paper.sigma, observed=observed_set(D), obs_stride=paper.obs_stride, seed=1,
+                     obs_until=None)  # fmt: skip
     problem = Problem(model, twin.obs, Rm=8.0, Rf=100.0)
     anneal, settle, record = (max(int(n * scale), 1) for n in (200_000, 100_000, 1_200_000))
     settings = SamplerSettings(anneal_sweeps=anneal, settle_sweeps=settle)

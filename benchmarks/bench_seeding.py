@@ -53,7 +53,7 @@ def main(argv=None):
         t = cfg.twin
         data = make_twin(model, cfg.model.D, [t.params[n] for n in model.param_names], dt=t.dt, m=t.m, m_pred=0,
                          spinup_steps=t.spinup_steps, sigma=t.sigma, observed=t.observed,
-                         obs_stride=t.obs_stride, seed=seed)  # fmt: skip
+                         obs_stride=t.obs_stride, seed=seed, obs_until=t.obs_until)  # fmt: skip
         problem = make_problem(cfg, data)
         found = {}
         for name, change in METHODS.items():

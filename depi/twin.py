@@ -51,21 +51,24 @@ def make_twin(
     model: Model,
     D: int,
     params: Sequence[float],
-    dt: float = 0.05,
-    m: int = 80,
-    m_pred: int = 40,
-    spinup_steps: int = 2000,
-    sigma: float = 0.353,
-    observed: Sequence[int] = (0, 3, 5, 8, 10, 13, 15, 18),
-    obs_stride: int = 2,
-    seed: int = 0,
-    obs_until: int | None = None,
+    *,
+    dt: float,
+    m: int,
+    m_pred: int,
+    spinup_steps: int,
+    sigma: float,
+    observed: Sequence[int],
+    obs_stride: int,
+    seed: int,
+    obs_until: int | None,
 ) -> TwinData:
-    """Generate a truth and its noisy observations (defaults: the paper's experiment).
+    """Generate a truth and its noisy observations.
 
-    ``obs_until`` (default m): the last n with observations, for sampling a window that
-    extends past the data (the paper's Figure 4). The noise is drawn for every point of
-    the truth, so two twins with one seed and one total length share their data.
+    The settings are :class:`depi.config.TwinConfig`'s fields, all required here: the
+    paper's values are that class's defaults, written nowhere else (``TwinConfig()`` gives
+    them). ``obs_until`` (None: m): the last n with observations, for sampling a window
+    that extends past the data (the paper's Figure 4). The noise is drawn for every point
+    of the truth, so two twins with one seed and one total length share their data.
     """
     model.check_D(D)
     D = int(D)

@@ -6,8 +6,17 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
+from depi.config import TwinConfig  # noqa: E402
 from depi.models import get_model  # noqa: E402
 from depi.problem import Observations, Problem  # noqa: E402
+
+TWIN_SETTINGS = ("dt", "m", "m_pred", "spinup_steps", "sigma", "observed", "obs_stride", "seed", "obs_until")
+
+
+def twin_settings(**overrides) -> dict:
+    """make_twin's settings: the paper's twin (depi.config.TwinConfig()) but ``overrides``."""
+    paper = TwinConfig()
+    return {name: getattr(paper, name) for name in TWIN_SETTINGS} | overrides
 
 
 def random_problem(model_name, D, m, seed, measurement="gaussian", Rm=8.0, Rf=100.0, frac=0.5):

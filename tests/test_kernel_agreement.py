@@ -71,13 +71,14 @@ from __future__ import annotations
 import arviz as az
 import numpy as np
 import pytest
+from conftest import twin_settings
 from scipy.stats import norm
 
 from depi.burnin import seed_by_relaxation
-from depi.relax import relax
 from depi.models import get_model
 from depi.moments import Moments
 from depi.problem import Problem
+from depi.relax import relax
 from depi.sampler import SamplerSettings, init_state, sample
 from depi.twin import make_twin
 
@@ -107,7 +108,8 @@ def sidak_bound(n_tests: int, alpha: float = ALPHA) -> float:
 def problem():
     """The twin data and the estimation problem."""
     model = get_model("lorenz96")
-    twin = make_twin(model, D, [8.17], dt=DT, m=M, m_pred=0, observed=OBSERVED, obs_stride=1, seed=TWIN_SEED)
+    twin = make_twin(model, D, [8.17], **twin_settings(dt=DT, m=M, m_pred=0, observed=OBSERVED, obs_stride=1,
+                                                      seed=TWIN_SEED))
     return twin, Problem(model, twin.obs, Rm=RM, Rf=RF)
 
 

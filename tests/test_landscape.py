@@ -2,19 +2,19 @@
 
 import numpy as np
 import pytest
+from conftest import twin_settings
 
 from depi.landscape import distinct_minima, fraction_at_lowest
-from depi.problem import random_start
-from depi.relax import hessian_sparsity, relax
 from depi.models import get_model
-from depi.problem import Problem
+from depi.problem import Problem, random_start
+from depi.relax import hessian_sparsity, relax
 from depi.twin import make_twin
 
 L96 = get_model("lorenz96")
 
 
 def small(D, m, observed, Rf=100.0):
-    twin = make_twin(L96, D, [8.17], m=m, m_pred=0, observed=observed, seed=1)
+    twin = make_twin(L96, D, [8.17], **twin_settings(m=m, m_pred=0, observed=observed, seed=1))
     return Problem(L96, twin.obs, Rm=50.0, Rf=Rf)
 
 

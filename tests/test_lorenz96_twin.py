@@ -1,6 +1,7 @@
 """A short Lorenz96 twin run recovers the observed components and f."""
 
 import numpy as np
+from conftest import twin_settings
 
 from depi.models import get_model
 from depi.problem import Problem
@@ -11,7 +12,7 @@ from depi.twin import make_twin
 def test_short_twin_run_recovers_states_and_forcing():
     model = get_model("lorenz96")
     # The paper's setting on a shorter window (m = 40, 0 <= t <= 2) and a shorter schedule.
-    twin = make_twin(model, 20, [8.17], m=40, m_pred=0, sigma=0.353, seed=0)
+    twin = make_twin(model, 20, [8.17], **twin_settings(m=40, m_pred=0, sigma=0.353, seed=0))
     problem = Problem(model, twin.obs, Rm=8.0, Rf=100.0)
     cfg = SamplerSettings(anneal_sweeps=20_000, settle_sweeps=5_000)
     state = init_state(problem, cfg, 0)

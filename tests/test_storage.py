@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import zarr
-from conftest import random_problem
+from conftest import random_problem, twin_settings
 
 from depi import storage
 from depi.models import get_model
@@ -13,7 +13,7 @@ from depi.twin import make_twin
 
 def test_twin_round_trip_with_dimension_names(tmp_path):
     model = get_model("lorenz96")
-    twin = make_twin(model, 20, [8.17], seed=2)
+    twin = make_twin(model, 20, [8.17], **twin_settings(seed=2))
     storage.save_twin(tmp_path / "twin.zarr", twin, model.name, model.param_names)
     back = storage.load_twin(tmp_path / "twin.zarr")
     np.testing.assert_array_equal(back.truth, twin.truth)

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import twin_settings
 
 from depi.forecast import forecast
 from depi.models import get_model
@@ -63,7 +64,7 @@ def test_D_too_small():
     with pytest.raises(ValueError, match=r"D: lorenz96 needs D >= 4, got 3"):
         Problem(L96, obs(D=3))
     with pytest.raises(ValueError, match=r"D: .*got 3"):
-        make_twin(L96, 3, [8.0], observed=[0])
+        make_twin(L96, 3, [8.0], **twin_settings(observed=[0]))
 
 
 @pytest.mark.parametrize(
@@ -107,11 +108,11 @@ def test_bad_state():
 
 def test_bad_twin_and_forecast_input():
     with pytest.raises(ValueError, match=r"observed: .*\[0, 20\]"):
-        make_twin(L96, 20, [8.0], observed=[0, 20])
+        make_twin(L96, 20, [8.0], **twin_settings(observed=[0, 20]))
     with pytest.raises(ValueError, match=r"observed: no observed"):
-        make_twin(L96, 20, [8.0], observed=[])
+        make_twin(L96, 20, [8.0], **twin_settings(observed=[]))
     with pytest.raises(ValueError, match=r"params: lorenz96 has 1 parameters, got \[8.0, 1.0\]"):
-        make_twin(L96, 20, [8.0, 1.0])
+        make_twin(L96, 20, [8.0, 1.0], **twin_settings())
     with pytest.raises(ValueError, match=r"end_params: need shape \(2, 1\)"):
         forecast(L96, np.zeros((2, 6)), np.zeros((2, 2)), 0.05, 3)
     with pytest.raises(ValueError, match=r"model: unknown model 'lorenz63'"):
@@ -190,7 +191,7 @@ def test_problem_refuses_wrong_types():
     ],
 )
 def test_make_twin_refuses_bad_numbers(kwargs, match):
-    args = dict(model=L96, D=20, params=[8.0]) | kwargs
+    args = dict(model=L96, D=20, params=[8.0]) | twin_settings() | kwargs
     with pytest.raises(ValueError, match=match):
         make_twin(**args)
 
@@ -224,9 +225,11 @@ def test_settings_refuse_non_numbers(kwargs, match):
 
 def test_numpy_and_integral_inputs_give_identical_twins():
     """Validation converts nothing for valid input: NumPy scalars give the same data."""
-    a = make_twin(L96, 8, [8.0], m=6, m_pred=2, spinup_steps=20, observed=[0, 3], seed=4, obs_until=4)
-    b = make_twin(L96, np.int64(8), np.array([8.0]), dt=np.float64(0.05), m=np.int64(6), m_pred=np.int64(2),
-                  spinup_steps=np.int64(20), observed=np.array([0, 3]), seed=4, obs_until=np.int64(4))  # fmt: skip
+    a = make_twin(L96, 8, [8.0], **twin_settings(m=6, m_pred=2, spinup_steps=20, observed=[0, 3], seed=4,
+                                                 obs_until=4))  # fmt: skip
+    b = make_twin(L96, np.int64(8), np.array([8.0]), **twin_settings(
+        dt=np.float64(0.05), m=np.int64(6), m_pred=np.int64(2), spinup_steps=np.int64(20),
+        observed=np.array([0, 3]), seed=4, obs_until=np.int64(4)))  # fmt: skip
     np.testing.assert_array_equal(a.truth, b.truth)
     np.testing.assert_array_equal(a.obs.y, b.obs.y)
 
