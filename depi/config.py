@@ -1,7 +1,9 @@
 """Experiment configuration: YAML -> frozen dataclasses, with errors naming the bad key.
 
-The same field names are used in YAML, in code and in zarr attributes. Defaults are the
-paper's main experiment (``config/config.yaml`` writes them all out).
+The same field names are used in YAML, in code and in zarr attributes. The defaults here
+are the only ones: the paper's main experiment and protocol (``config/paper-protocol.yaml``
+writes them out; ``config/config.yaml`` samples the same posterior by depi's default). The
+Snakemake schema repeats them, and ``tests/test_defaults.py`` keeps it equal to these.
 """
 
 from __future__ import annotations
@@ -277,8 +279,8 @@ class LandscapeConfig:
         _int("batches", self.batches, 1, MAX_BATCHES, " (batch files are numbered with three digits)")
         if not self.batches <= self.starts:
             raise ValueError(f"batches: need 1 <= batches <= starts, got {self.batches} and {self.starts}")
-        if not isinstance(self.method, str) or self.method not in ("flow", "lbfgs"):
-            raise ValueError(f"method: must be 'flow' or 'lbfgs', got {self.method!r}")
+        if not isinstance(self.method, str) or self.method not in LANDSCAPE_METHODS:
+            raise ValueError(f"method: must be one of {list(LANDSCAPE_METHODS)}, got {self.method!r}")
         _positive("gtol", self.gtol)
         _int("seed", self.seed, 0)
         _positive("action_atol", self.action_atol)
@@ -385,6 +387,7 @@ class ExperimentConfig:
 
 
 MODES = ("sampling", "landscape", "seeds")
+LANDSCAPE_METHODS = ("flow", "lbfgs")  # depi.relax.relax's methods
 
 
 _SECTIONS = {

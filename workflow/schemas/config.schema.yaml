@@ -1,7 +1,9 @@
 $schema: "https://json-schema.org/draft/2020-12/schema"
 description: >
-  depi experiment configuration. Defaults are the paper's main experiment
-  (config/config.yaml writes them all out).
+  depi experiment configuration. The defaults are those of depi.config's dataclasses
+  (the paper's main experiment and protocol; tests/test_defaults.py keeps the two equal).
+  config/paper-protocol.yaml writes them out; config/config.yaml samples the same
+  posterior by depi's default.
 type: object
 additionalProperties: false
 properties:
@@ -14,27 +16,29 @@ properties:
     default: paper
   mode:
     type: string
-    enum: [sampling, landscape, seeds]
     default: sampling
     description: >
       sample the path integral, map the action landscape by relaxations (Figure 1), or
-      sample it for each of an ensemble of twin data sets (seeds)
+      sample it for each of an ensemble of twin data sets (seeds); depi.config checks the
+      choices here and below (no enums in this schema to drift from the code)
   compare_with:
     type: [string, "null"]
     pattern: "^[A-Za-z0-9_-]+(\\.[A-Za-z0-9_-]+)*$"
     description: >
       an earlier experiment (results/<name>/summary.json) whose RK4 forecast error the
       summary reports beside this one's (for sampling through the prediction window)
+    default: null
   model:
     type: object
     additionalProperties: false
     default: {}
     properties:
-      name: {type: string, enum: [lorenz96, linear], default: lorenz96}
+      name: {type: string, default: lorenz96, description: a registered model (depi.models)}
       D: {type: integer, minimum: 3, default: 20, description: state dimension}
       bounds:
-        type: object
-        description: uniform prior support per parameter name, [low, high]
+        type: [object, "null"]
+        description: uniform prior support per parameter name, [low, high]; parameters not named (or null) keep the model's own
+        default: null
         additionalProperties:
           type: array
           items: {type: number}
@@ -65,7 +69,8 @@ properties:
       obs_until:
         type: [integer, "null"]
         minimum: 0
-        description: last n with observations (default m); later times are sampled without data
+        description: last n with observations (null, the default, is m); later times are sampled without data
+        default: null
       seed: {type: integer, minimum: 0, default: 2026}
   action:
     type: object
@@ -74,7 +79,7 @@ properties:
     properties:
       Rm: {type: number, exclusiveMinimum: 0, default: 8.0}
       Rf: {type: number, exclusiveMinimum: 0, default: 100.0}
-      measurement: {type: string, enum: [gaussian, lorentzian], default: gaussian}
+      measurement: {type: string, default: gaussian, description: the measurement error's distribution}
   sampler:
     type: object
     additionalProperties: false
@@ -90,8 +95,13 @@ properties:
       adapt_gain: {type: number, exclusiveMinimum: 0, default: 1.0}
       target_accept: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.4}
       initial_step: {type: number, exclusiveMinimum: 0, default: 0.5}
-      kernel: {enum: [metropolis, hmc], default: metropolis, description: "transition kernel after burn-in (config.yaml: hmc)"}
-      burnin: {enum: [paper, relax], default: paper, description: "paper annealing, or seeding from relaxations (config.yaml: relax)"}
+      kernel:
+        type: string
+        default: metropolis
+        description: >
+          transition kernel after burn-in (config.yaml: hmc); one of depi's kernels, which
+          depi.config checks (no enum here to drift from the code's registry)
+      burnin: {type: string, default: paper, description: "paper annealing, or seeding from relaxations (config.yaml: relax)"}
       relax_starts: {type: integer, minimum: 1, default: 8}
       relax_ladder: {type: integer, minimum: 1, default: 20, description: Rf-annealing steps of each relaxation}
       relax_transitions: {type: integer, minimum: 0, default: 50, description: "HMC transitions at each step (0: L-BFGS-B at each)"}
@@ -144,6 +154,10 @@ properties:
       observed_sets:
         type: object
         description: observed components for each L (keys are L as strings)
+        default:
+          "6": [0, 3, 7, 10, 13, 17]
+          "8": [0, 3, 5, 8, 10, 13, 15, 18]
+          "10": [0, 2, 4, 6, 8, 10, 12, 14, 16, 18]
         additionalProperties:
           type: array
           items: {type: integer, minimum: 0}
@@ -157,7 +171,7 @@ properties:
         default: [100.0, 500.0]
       starts: {type: integer, minimum: 1, default: 100, description: random starts per (L, Rf)}
       batches: {type: integer, minimum: 1, maximum: 999, default: 10, description: jobs per (L, Rf)}
-      method: {type: string, enum: [flow, lbfgs], default: flow}
+      method: {type: string, default: flow, description: "relaxation by gradient flow, or L-BFGS-B"}
       gtol: {type: number, exclusiveMinimum: 0, default: 0.001, description: stop when the gradient norm is below}
       seed: {type: integer, minimum: 0, default: 7}
       action_atol: {type: number, exclusiveMinimum: 0, default: 0.01, description: final actions closer are one minimum}
