@@ -120,24 +120,16 @@ def test_the_schema_fills_in_the_dataclass_defaults():
     assert from_dict(config) == ExperimentConfig()
 
 
-def _kernels() -> tuple[str, ...]:
-    try:
-        from depi.kernels import KERNELS  # the kernel registry
-    except ImportError:
-        from depi.sampler import KERNELS
-    return tuple(KERNELS)
-
-
 def _choices() -> dict[str, tuple[str, ...]]:
     """The values depi accepts for each key with a fixed set of choices, from the code."""
-    import depi.models  # noqa: F401  (registers the shipped models)
     from depi.config import LANDSCAPE_METHODS, MODES
+    from depi.kernels import KERNELS
     from depi.kernels.common import MEASUREMENTS
-    from depi.models.base import _REGISTRY
-    from depi.sampler import BURNINS
+    from depi.models import known_models
+    from depi.schedule import BURNINS
 
-    return {"mode": tuple(MODES), "model.name": tuple(_REGISTRY), "action.measurement": tuple(MEASUREMENTS),
-            "sampler.kernel": _kernels(), "sampler.burnin": tuple(BURNINS),
+    return {"mode": tuple(MODES), "model.name": tuple(known_models()), "action.measurement": tuple(MEASUREMENTS),
+            "sampler.kernel": tuple(KERNELS), "sampler.burnin": tuple(BURNINS),
             "landscape.method": tuple(LANDSCAPE_METHODS)}  # fmt: skip
 
 
