@@ -30,7 +30,7 @@ def main():
                      obs_stride=paper.obs_stride, seed=paper.seed, obs_until=None)  # fmt: skip
     out = {}
     for Rf in (100.0, 500.0):
-        problem = Problem(model, twin.obs, Rm=50.0, Rf=Rf)
+        problem = Problem(model, twin.obs, Rm=50.0, Rf=Rf, measurement="gaussian")
         relax(problem, *random_start(problem, np.random.default_rng(0)), "lbfgs")  # compile / load kernels
         for method in ("flow", "lbfgs"):
             runs = [relax(problem, *random_start(problem, np.random.default_rng([7, i])), method)

@@ -433,7 +433,8 @@ def landscape_problem(cfg: ExperimentConfig, data: TwinData, L: int, Rf: float) 
     mask[:, comps] = data.obs.mask[:, comps]
     obs = Observations(y=np.where(mask, data.obs.y, np.nan), mask=mask, dt=data.obs.dt, t0=data.obs.t0)
     model = get_model(cfg.model.name)
-    return Problem(model, obs, Rm=cfg.landscape.Rm, Rf=float(Rf), bounds=make_problem(cfg, data).bounds)
+    return Problem(model, obs, Rm=cfg.landscape.Rm, Rf=float(Rf), measurement="gaussian",
+                   bounds=make_problem(cfg, data).bounds)
 
 
 def batch_starts(cfg: ExperimentConfig, batch: int) -> range:

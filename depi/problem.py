@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass
+from dataclasses import KW_ONLY, dataclass
 from functools import cached_property
 
 import numpy as np
@@ -139,17 +139,20 @@ class Problem:
     model : Model
     obs : Observations
     Rm, Rf : float
-        Measurement and model-error weights (> 0).
+        Measurement and model-error weights (> 0), keyword only (no defaults: the
+        paper's are in :class:`depi.config.ActionConfig`).
     measurement : {"gaussian", "lorentzian"}
+        Keyword only.
     bounds : sequence of (low, high), optional
         Support of each parameter's uniform prior; the model's defaults if omitted.
     """
 
     model: Model
     obs: Observations
-    Rm: float = 8.0
-    Rf: float = 100.0
-    measurement: str = "gaussian"
+    _: KW_ONLY
+    Rm: float
+    Rf: float
+    measurement: str
     bounds: tuple[tuple[float, float], ...] | None = None
 
     def __post_init__(self):

@@ -34,7 +34,8 @@ def run(request):
     # > 1e3, that single-site moves need far longer runs than a test can afford.)
     mask[::2, :] = True
     y = rng.normal(1.0, 1.0, size=(m + 1, D))
-    problem = Problem(get_model("linear"), Observations(np.where(mask, y, np.nan), mask, 0.3), Rm=4.0, Rf=4.0)
+    problem = Problem(get_model("linear"), Observations(np.where(mask, y, np.nan), mask, 0.3), Rm=4.0, Rf=4.0,
+                      measurement="gaussian")
     settings, record = KERNELS[request.param]
     cfg = SamplerSettings(**settings)
     seeds = np.random.SeedSequence(5).spawn(CHAINS)

@@ -110,7 +110,7 @@ def problem():
     model = get_model("lorenz96")
     twin = make_twin(model, D, [8.17], **twin_settings(dt=DT, m=M, m_pred=0, observed=OBSERVED, obs_stride=1,
                                                       seed=TWIN_SEED))
-    return twin, Problem(model, twin.obs, Rm=RM, Rf=RF)
+    return twin, Problem(model, twin.obs, Rm=RM, Rf=RF, measurement="gaussian")
 
 
 def run_kernel(pb, start, settings: dict, record: int, seeds) -> np.ndarray:

@@ -15,7 +15,7 @@ L96 = get_model("lorenz96")
 
 def small(D, m, observed, Rf=100.0):
     twin = make_twin(L96, D, [8.17], **twin_settings(m=m, m_pred=0, observed=observed, seed=1))
-    return Problem(L96, twin.obs, Rm=50.0, Rf=Rf)
+    return Problem(L96, twin.obs, Rm=50.0, Rf=Rf, measurement="gaussian")
 
 
 @pytest.mark.parametrize("D, m, observed", [(6, 10, [0, 2, 4]), (8, 16, [0, 2, 3, 5, 6]), (10, 20, [0, 3, 5, 8])])

@@ -13,7 +13,7 @@ def test_short_twin_run_recovers_states_and_forcing():
     model = get_model("lorenz96")
     # The paper's setting on a shorter window (m = 40, 0 <= t <= 2) and a shorter schedule.
     twin = make_twin(model, 20, [8.17], **twin_settings(m=40, m_pred=0, sigma=0.353, seed=0))
-    problem = Problem(model, twin.obs, Rm=8.0, Rf=100.0)
+    problem = Problem(model, twin.obs, Rm=8.0, Rf=100.0, measurement="gaussian")
     cfg = SamplerSettings(anneal_sweeps=20_000, settle_sweeps=5_000)
     state = init_state(problem, cfg, 0)
     trace = sample(problem, cfg, state, 45_000)

@@ -13,6 +13,9 @@ from depi.twin import make_twin
 L96 = get_model("lorenz96")
 
 
+ACTION = dict(Rm=8.0, Rf=100.0, measurement="gaussian")
+
+
 def obs(D=6, m=4):
     mask = np.zeros((m + 1, D), bool)
     mask[::2, 0] = True
@@ -57,12 +60,12 @@ def test_nan_allowed_where_masked_out():
 )
 def test_bad_problem(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        Problem(L96, obs(), **kwargs)
+        Problem(L96, obs(), **{**ACTION, **kwargs})
 
 
 def test_D_too_small():
     with pytest.raises(ValueError, match=r"D: lorenz96 needs D >= 4, got 3"):
-        Problem(L96, obs(D=3))
+        Problem(L96, obs(D=3), **ACTION)
     with pytest.raises(ValueError, match=r"D: .*got 3"):
         make_twin(L96, 3, [8.0], **twin_settings(observed=[0]))
 
@@ -92,7 +95,7 @@ def test_bad_settings(kwargs, match):
 
 
 def test_bad_state():
-    problem = Problem(L96, obs())
+    problem = Problem(L96, obs(), **ACTION)
     cfg = SamplerSettings(anneal_sweeps=2, settle_sweeps=2)
     state = init_state(problem, cfg, 0)
     state.params = np.array([25.0])
@@ -158,14 +161,14 @@ def test_observations_refuse_non_numbers(kwargs, match):
 )
 def test_problem_refuses_non_numbers(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        Problem(L96, obs(), **kwargs)
+        Problem(L96, obs(), **{**ACTION, **kwargs})
 
 
 def test_problem_refuses_wrong_types():
     with pytest.raises(ValueError, match=r"model: .*'lorenz96'"):
-        Problem("lorenz96", obs())
+        Problem("lorenz96", obs(), **ACTION)
     with pytest.raises(ValueError, match=r"obs: .*ndarray"):
-        Problem(L96, np.zeros((5, 6)))
+        Problem(L96, np.zeros((5, 6)), **ACTION)
 
 
 @pytest.mark.parametrize(
