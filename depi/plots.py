@@ -1,9 +1,17 @@
-"""Figures like the paper's Figures 2 and 3. Functions draw on Axes they are given."""
+"""Figures like the paper's Figures 1, 2 and 3. The ``plot_*`` functions draw on Axes they
+are given; :func:`component_png` and :func:`landscape_figure` lay them out and write the
+PNG files of the workflow. matplotlib is imported only when a figure is made (the Agg
+backend: no display)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import TYPE_CHECKING
+
 import numpy as np
-from matplotlib.axes import Axes
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
 
 def plot_estimate(ax: Axes, t, mean, rms, truth=None, obs_t=None, obs_y=None, t_end=None, label="x") -> None:
@@ -58,3 +66,35 @@ def plot_landscape(ax: Axes, records: list[dict], title: str) -> None:
     ax.set_ylabel("A0(X_final)")
     ax.set_title(title)
     ax.legend(fontsize="small")
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, out: Path) -> None:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    _pyplot().close(fig)
+
+
+def component_png(moments: dict, twin, a: int, out: Path) -> None:
+    """:func:`component_figure` for component ``a``, written to ``out`` (PNG)."""
+    _pyplot()
+    _save(component_figure(moments, twin, a), out)
+
+
+def landscape_figure(records: list[dict], Rm: float, out: Path) -> None:
+    """The action landscape (Figure 1), one panel per Rf, written to ``out`` (PNG);
+    ``records``: the entries of ``landscape.json``."""
+    plt = _pyplot()
+    rfs = sorted({r["Rf"] for r in records})
+    fig, axes = plt.subplots(1, len(rfs), figsize=(5.5 * len(rfs), 4), constrained_layout=True, squeeze=False)
+    for ax, Rf in zip(axes[0], rfs):
+        plot_landscape(ax, [r for r in records if r["Rf"] == Rf], f"Rm = {Rm:g}, Rf = {Rf:g}")
+    _save(fig, out)
