@@ -76,8 +76,8 @@ import numpy as np
 
 from depi import config
 from depi.burnin import seed_by_relaxation
+from depi.experiment import make_problem
 from depi.models import get_model
-from depi.pipeline import make_problem
 from depi.sampler import SamplerSettings, init_state, sample
 from depi.twin import make_twin
 

@@ -31,8 +31,8 @@ def main() -> None:
     from bench_ess import ROOT, jax_potential
 
     from depi import config
+    from depi.experiment import make_problem
     from depi.models import get_model
-    from depi.pipeline import make_problem
     from depi.twin import make_twin
 
     cfg = config.load(ROOT / "config" / "config.yaml")

@@ -91,16 +91,37 @@ def chain_ids():
     return [f"{c:02d}" for c in CHAINS]
 
 
+def chain_names():
+    """The chains' folder names, in chain order (merge keeps them with the result)."""
+    return [f"chain_{c}" for c in chain_ids()]
+
+
+def chunk_stores_by_chain(wildcards):
+    """Every chain's recording chunks: one list per chain, in chain and sweep order."""
+    return [[concrete(chunk_store(c, k), wildcards) for k in CHUNKS] for c in chain_ids()]
+
+
 def recording_mem_mb():
     """Python and rerun (about 500 MB) plus the chain's path snapshots, twice over."""
     sites = (CFG.twin.m + 1) * CFG.model.D + 1
     return int(500 + 3 * 8 * CFG.total_sweeps / CFG.recording.path_every * sites / 1e6)
 
 
-def landscape_batches():
+def landscape_rf(Rf):
+    """Rf as file names and the {Rf} wildcard spell it."""
+    return f"{float(Rf):g}"
+
+
+def landscape_groups():
+    """[L, Rf, batch files] per (L, Rf); Rf as relax_batch reads it from its wildcard."""
     land = CFG.landscape
-    return [f"{RESULTS}/landscape/L{L}_Rf{float(Rf):g}_b{b:03d}.json" for L in land.observed_sets
-            for Rf in land.Rf for b in range(land.batches)]  # fmt: skip
+    return [[int(L), float(landscape_rf(Rf)),
+             [f"{RESULTS}/landscape/L{L}_Rf{landscape_rf(Rf)}_b{b:03d}.json" for b in range(land.batches)]]
+            for L in land.observed_sets for Rf in land.Rf]  # fmt: skip
+
+
+def landscape_batches():
+    return [f for _, _, files in landscape_groups() for f in files]
 
 
 def relax_minutes(seconds_per_relaxation=2.0, safety=5.0):
@@ -142,7 +163,7 @@ def sampling_mem_mb(sweeps, safety=3.0):
 
 
 def chunk_range(k):
-    from depi.pipeline import chunk_bounds
+    from depi.experiment import chunk_bounds
 
     return chunk_bounds(CFG)[k]
 

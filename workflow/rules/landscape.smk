@@ -28,6 +28,8 @@ rule landscape:
             caption="../report/landscape.rst",
             category="Figures",
         ),
+    params:
+        groups=landscape_groups(),
     log:
         f"{RESULTS}/logs/landscape.log",
     threads: 1

@@ -5,6 +5,8 @@ rule merge:
         last=[chunk_store(c, CHUNKS[-1]) for c in chain_ids()],
     output:
         posterior=store("posterior.zarr"),
+    params:
+        chains=chain_names(),
     log:
         f"{RESULTS}/logs/merge.log",
     threads: 1
@@ -45,7 +47,7 @@ rule summarize:
                 "twin": concrete(store("twin.zarr"), w),
                 "posterior": concrete(store("posterior.zarr"), w),
                 "chains": [concrete(f"{RESULTS}/chains/chain_{c}/summary.json", w) for c in chain_ids()],
-                "checkpoints": [concrete(chunk_store(c, k), w) for c in chain_ids() for k in CHUNKS],
+                "checkpoints": [p for chain in chunk_stores_by_chain(w) for p in chain],
                 **({"forecast": concrete(store("forecast.zarr"), w)} if HAS_PREDICTION else {}),
             }
         ),
@@ -62,6 +64,8 @@ rule summarize:
             caption="../report/diagnostics.rst",
             category="Summary",
         ),
+    params:
+        checkpoints=chunk_stores_by_chain,
     log:
         f"{RESULTS}/logs/summarize.log",
     threads: 1
@@ -79,6 +83,7 @@ rule seeds:
     R-hat, and whether the right basin was reached."""
     input:
         summaries=[f"{EXPERIMENT}/seed_{s}/summary.json" for s in SEEDS],
+        twins=[marker(f"{EXPERIMENT}/seed_{s}/twin.zarr") for s in SEEDS],
     output:
         seeds=f"{EXPERIMENT}/seeds.json",
         table=f"{EXPERIMENT}/seeds.tsv",

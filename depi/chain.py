@@ -1,0 +1,111 @@
+"""The sampling steps: the twin data, then per chain the burn-in and the recording chunks,
+each continuing the checkpoint before it, and the chain's rerun recording.
+
+twin -> anneal (sweeps [0, burnin), a checkpoint) -> chunk 0..N-1 (the ranges of
+:func:`depi.experiment.chunk_bounds`). A step continues a checkpoint only if it was
+sampled under this config (its fingerprint), belongs to this chain and ends where the
+step starts; anything else is refused by name.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from depi import recording, storage
+from depi.config import ExperimentConfig
+from depi.experiment import chain_seed, chunk_bounds, load_data, make_problem, twin_fingerprint
+from depi.models import get_model
+from depi.sampler import Progress, init_state, sample
+from depi.twin import make_twin
+
+__all__ = ["anneal", "chain_recording", "chunk", "twin"]
+
+log = logging.getLogger("depi")
+
+
+def _progress_logger(name: str):
+    def report(p: Progress) -> None:
+        log.info(
+            "%s: sweep %d/%d (%.1f%%), %.0f sweeps/s, accept obs %.2f unobs %.2f params %.2f, beta %.4g, "
+            "params %s, A0 %.1f", name, p.sweep, p.stop, 100.0 * p.sweep / p.stop, p.sweeps_per_s,
+            *p.accept, p.beta, np.round(p.params, 4).tolist(), p.action,
+        )  # fmt: skip
+
+    return report
+
+
+def twin(cfg: ExperimentConfig, out: Path) -> None:
+    """Generate the twin data: truth over both windows and noisy observations."""
+    model = get_model(cfg.model.name)
+    t = cfg.twin
+    missing = sorted(set(model.param_names) - set(t.params))
+    if missing:
+        raise ValueError(f"twin.params.{missing[0]}: missing true value")
+    params = [float(t.params[n]) for n in model.param_names]
+    data = make_twin(model, cfg.model.D, params, dt=t.dt, m=t.m, m_pred=t.m_pred, spinup_steps=t.spinup_steps,
+                     sigma=t.sigma, observed=t.observed, obs_stride=t.obs_stride, seed=t.seed,
+                     obs_until=t.obs_until)  # fmt: skip
+    storage.save_twin(out, data, model.name, model.param_names, started=time.time(),
+                      fingerprint=twin_fingerprint(cfg))
+    log.info("twin: D=%d m=%d (+%d predicted), %d observations -> %s", cfg.model.D, t.m, t.m_pred,
+             int(data.obs.mask.sum()), out)  # fmt: skip
+
+
+def _advance(cfg, twin_path, chain, previous, start, stop, out, name) -> None:
+    """Sweeps [start, stop) of ``chain``, from ``previous`` (None: a fresh chain), to ``out``."""
+    data, fp = load_data(cfg, twin_path)
+    problem = make_problem(cfg, data)
+    seed_seconds = 0.0
+    if previous is None:
+        t_seed = time.perf_counter()
+        state = init_state(problem, cfg.sampler, chain_seed(cfg, chain))  # burnin relax: the relaxations
+        seed_seconds = time.perf_counter() - t_seed
+    else:
+        state, _, attrs = storage.load_checkpoint(previous, expect=fp)
+        if attrs["info"].get("chain") != chain:
+            raise ValueError(f"{previous}: belongs to chain {attrs['info'].get('chain')}, not {chain}")
+    if state.sweep != start:
+        raise ValueError(f"{previous}: checkpoint ends at sweep {state.sweep}, {name} starts at {start} "
+                         "(were run.chunks or run.record_sweeps changed?)")  # fmt: skip
+    log.info("%s: chain %d, sweeps %d..%d", name, chain, start, stop)
+    rec = cfg.recording if cfg.recording.enabled else None  # what the chain's recording will show
+    t0 = time.perf_counter()
+    trace = sample(problem, cfg.sampler, state, stop - start, progress=_progress_logger(f"chain {chain} {name}"),
+                   snapshot_every=rec.path_every if rec else 0, moments_every=rec.moments_every if rec else 0)  # fmt: skip
+    seconds = time.perf_counter() - t0
+    info = {"chain": chain, "step": name, "start": start, "stop": stop, "seconds": seconds,
+            "seed_seconds": seed_seconds, "kernel": cfg.sampler.kernel}  # fmt: skip
+    storage.save_checkpoint(out, state, trace, cfg.sampler, info, fingerprint=fp)
+    log.info("%s: chain %d done in %.1f s (%.0f sweeps/s) -> %s", name, chain, seconds,
+             (stop - start) / max(seconds, 1e-9), out)  # fmt: skip
+
+
+def anneal(cfg: ExperimentConfig, twin_path: Path, chain: int, out: Path) -> None:
+    """The burn-in: annealing beta0 -> 1, then settling at beta = 1 (step sizes adapt)."""
+    _advance(cfg, twin_path, chain, None, 0, cfg.sampler.burnin_sweeps, out, "anneal")
+
+
+def chunk(cfg: ExperimentConfig, twin_path: Path, chain: int, k: int, previous: Path, out: Path) -> None:
+    """Recording chunk k, continuing from ``previous`` (chunk k-1, or the anneal checkpoint)."""
+    start, stop = chunk_bounds(cfg)[k]
+    _advance(cfg, twin_path, chain, previous, start, stop, out, f"chunk {k}")
+
+
+def chain_recording(cfg: ExperimentConfig, twin_path: Path, chain: int, checkpoints: list[Path], out: Path) -> None:
+    """The chain's rerun recording, built from its checkpoints (burn-in, then every
+    chunk): the path snapshots, running moments and scalars they hold."""
+    data, fp = load_data(cfg, twin_path)
+    traces = [storage.load_checkpoint(p, expect=fp)[1] for p in checkpoints]
+    if not any(t.snap_sweep.size for t in traces):
+        log.warning("recording: the checkpoints of chain %d hold no path snapshots (sampled with recordings "
+                    "off?); the recording has scalars only", chain)  # fmt: skip
+    t0 = time.perf_counter()
+    recording.write(out, experiment=cfg.experiment, chain=chain, obs=data.obs, truth=data.truth, traces=traces,
+                    param_names=get_model(cfg.model.name).param_names)  # fmt: skip
+    log.info("recording: %d path snapshots from %d checkpoints in %.2f s -> %s (%.1f MB)",
+             sum(t.snap_sweep.size for t in traces), len(traces), time.perf_counter() - t0, out,
+             out.stat().st_size / 1e6)  # fmt: skip

@@ -1,0 +1,87 @@
+"""What an experiment's config implies, before anything runs: the problem it poses, the
+chunks and seeds of its chains, and the fingerprints that say what a result depends on.
+
+Every step checks what it reads against these fingerprints: the twin data against the
+twin settings and the model (:func:`twin_fingerprint`), every checkpoint, merged
+posterior, forecast and summary against the chain fingerprint (:func:`fingerprint`), the
+landscape's relaxations against :func:`landscape_fingerprint`; so a result made under
+another configuration is refused by name, never merged or continued.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from depi import provenance, storage
+from depi.config import ExperimentConfig
+from depi.models import get_model
+from depi.problem import Problem
+from depi.twin import TwinData
+
+__all__ = ["chain_seed", "chunk_bounds", "fingerprint", "landscape_fingerprint", "load_data", "make_problem",
+           "model_fingerprint", "twin_fingerprint"]  # fmt: skip
+
+
+def make_problem(cfg: ExperimentConfig, twin: TwinData) -> Problem:
+    """The sampling problem: the configured model (with its configured bounds) on the
+    twin's observations, at the action's Rm, Rf and measurement."""
+    model = get_model(cfg.model.name)
+    bounds = None
+    if cfg.model.bounds:
+        unknown = sorted(set(cfg.model.bounds) - set(model.param_names))
+        if unknown:
+            raise ValueError(f"model.bounds.{unknown[0]}: {model.name} has no such parameter")
+        bounds = tuple(tuple(cfg.model.bounds.get(n, b)) for n, b in zip(model.param_names, model.param_bounds))
+    a = cfg.action
+    return Problem(model, twin.obs, Rm=a.Rm, Rf=a.Rf, measurement=a.measurement, bounds=bounds)
+
+
+def chunk_bounds(cfg: ExperimentConfig) -> list[tuple[int, int]]:
+    """Sweep ranges of the recording chunks 0..N-1 (the burn-in is [0, burnin))."""
+    burn = cfg.sampler.burnin_sweeps
+    edges = np.linspace(burn, burn + cfg.run.record_sweeps, cfg.run.chunks + 1).round().astype(int)
+    return list(zip(edges[:-1].tolist(), edges[1:].tolist()))
+
+
+def chain_seed(cfg: ExperimentConfig, chain: int) -> np.random.SeedSequence:
+    """Chain ``chain``'s seed, spawned from the root seed (independent of how many chains)."""
+    return np.random.SeedSequence(cfg.run.seed).spawn(chain + 1)[chain]
+
+
+def model_fingerprint(cfg: ExperimentConfig) -> dict:
+    """The model as configured, with the hash of the file that defines it."""
+    model = get_model(cfg.model.name)
+    return {**cfg.to_dict()["model"], "source_sha256": provenance.source_digest(
+        model.module or sys.modules.get(model.component.py_func.__module__))}  # fmt: skip
+
+
+def twin_fingerprint(cfg: ExperimentConfig) -> dict:
+    """What the twin data depend on."""
+    return {"layout": storage.LAYOUT_VERSION, "model": model_fingerprint(cfg), "twin": cfg.to_dict()["twin"]}
+
+
+def fingerprint(cfg: ExperimentConfig, data_digest: str) -> dict:
+    """What a chain's trajectory (and every result reduced from it) depends on: the
+    model and its file, the twin settings and the data's digest, the action, the
+    sampler settings, the root seed, the storage layout (not chunking, chain count,
+    figures or recordings)."""
+    d = cfg.to_dict()
+    return {"layout": storage.LAYOUT_VERSION, "model": model_fingerprint(cfg), "twin": d["twin"],
+            "data": data_digest, "action": d["action"], "sampler": d["sampler"], "seed": cfg.run.seed}  # fmt: skip
+
+
+def landscape_fingerprint(cfg: ExperimentConfig, data_digest: str) -> dict:
+    """What the landscape's relaxations depend on."""
+    d = cfg.to_dict()
+    return {"layout": storage.LAYOUT_VERSION, "model": model_fingerprint(cfg), "twin": d["twin"], "data": data_digest,
+            "landscape": d["landscape"]}  # fmt: skip
+
+
+def load_data(cfg: ExperimentConfig, twin_path: Path) -> tuple[TwinData, dict]:
+    """The twin data, checked against this config, and the fingerprint of what is
+    sampled from them."""
+    data = storage.load_twin(twin_path, expect=twin_fingerprint(cfg))
+    return data, fingerprint(cfg, storage.data_digest(data.obs))
