@@ -49,7 +49,8 @@ STEPS = {
                                                         _stores(i.checkpoints), store_of(o.forecast)),
     "summarize": lambda cfg, i, o, p, w: reduce.summarize(
         cfg, store_of(i.twin), store_of(i.posterior), _store_or_none(i.get("forecast")), [Path(c) for c in i.chains],
-        store_of(o.moments), Path(o.summary), [_stores(c) for c in p.checkpoints], Path(o.diagnostics)),
+        store_of(o.moments), Path(o.summary), [_stores(c) for c in p.checkpoints], Path(o.diagnostics),
+        compare_with=None if i.get("compare_with") is None else Path(i.compare_with)),
     "relax_batch": lambda cfg, i, o, p, w: landscape.relax_batch(cfg, store_of(i.twin), int(w.L), float(w.Rf),
                                                                  int(w.b), Path(o.batch)),
     "landscape": lambda cfg, i, o, p, w: landscape.landscape_summary(

@@ -185,10 +185,15 @@ def diagnostics_table(summary: dict) -> list[tuple[str, ...]]:
 
 def summarize(cfg: ExperimentConfig, twin_path: Path, posterior: Path, forecast_path: Path | None,
               chain_summaries: list[Path], moments_out: Path, summary_out: Path,
-              checkpoints: list[list[Path]] | None = None, diagnostics_out: Path | None = None) -> None:  # fmt: skip
+              checkpoints: list[list[Path]] | None = None, diagnostics_out: Path | None = None,
+              compare_with: Path | None = None) -> None:  # fmt: skip
     """``moments.zarr`` over both windows and ``summary.json`` (with convergence
     diagnostics when the chains' checkpoints are given, one list per chain in sweep
-    order; their table in ``diagnostics_out`` (.tsv) and beside it as .html)."""
+    order; their table in ``diagnostics_out`` (.tsv) and beside it as .html).
+
+    ``compare_with``: the ``summary.json`` of the experiment ``cfg.compare_with``, whose
+    RK4 forecast errors go into ``compared_with``; None while that experiment has no
+    summary (a warning, no comparison)."""
     data, fp = load_data(cfg, twin_path)
     problem = make_problem(cfg, data)
     m1, D = problem.m + 1, problem.D
@@ -230,14 +235,13 @@ def summarize(cfg: ExperimentConfig, twin_path: Path, posterior: Path, forecast_
         err = fields["mean"][last + 1 : m1] - data.truth[last + 1 : m1]
         summary["prediction_rmse_path_integral"] = float(np.sqrt(np.mean(err**2)))
         summary["prediction_rms_growth"] = float(fields["rms"][m1 - 1].mean() / fields["rms"][last].mean())
-    if cfg.compare_with:
-        other = Path(summary_out).parents[1] / cfg.compare_with / "summary.json"
-        if other.exists():
-            o = json.loads(other.read_text())
-            summary["compared_with"] = {k: o.get(k) for k in ("experiment", "forecast_rmse_ensemble",
-                                                               "forecast_rmse_from_mean", "f_mean", "f_sd")}  # fmt: skip
-        else:
-            log.warning("compare_with: %s not found; run that experiment first for the comparison", other)
+    if compare_with is not None:
+        o = json.loads(Path(compare_with).read_text())
+        summary["compared_with"] = {k: o.get(k) for k in ("experiment", "forecast_rmse_ensemble",
+                                                           "forecast_rmse_from_mean", "f_mean", "f_sd")}  # fmt: skip
+    elif cfg.compare_with:
+        log.warning("compare_with: experiment %r has no summary.json yet; run it first for the comparison",
+                    cfg.compare_with)  # fmt: skip
     if checkpoints:
         summary.update(chain_diagnostics(cfg, problem, checkpoints, fp))
     summary.update({

@@ -101,6 +101,17 @@ def chunk_stores_by_chain(wildcards):
     return [[concrete(chunk_store(c, k), wildcards) for k in CHUNKS] for c in chain_ids()]
 
 
+def compare_with_input():
+    """{"compare_with": results/<compare_with>/summary.json} if that file exists when the
+    DAG is built, else {} (another experiment's output: this config cannot make it)."""
+    if CFG.compare_with is None:
+        return {}
+    if CFG.compare_with == CFG.experiment:
+        raise WorkflowError(f"compare_with: {CFG.compare_with!r} is this experiment itself")
+    path = f"results/{CFG.compare_with}/summary.json"
+    return {"compare_with": path} if os.path.exists(path) else {}
+
+
 def recording_mem_mb():
     """Python and rerun (about 500 MB) plus the chain's path snapshots, twice over."""
     sites = (CFG.twin.m + 1) * CFG.model.D + 1

@@ -40,7 +40,10 @@ rule forecast:
 
 
 rule summarize:
-    """moments.zarr over both windows, and summary.json."""
+    """moments.zarr over both windows, and summary.json. With compare_with, the other
+    experiment's results/<compare_with>/summary.json is an input if it exists when the DAG
+    is built (a newer one reruns this rule); if not, this config cannot make it: the
+    summary has no compared_with and its log a warning (run that experiment first)."""
     input:
         unpack(
             lambda w: {
@@ -49,6 +52,7 @@ rule summarize:
                 "chains": [concrete(f"{RESULTS}/chains/chain_{c}/summary.json", w) for c in chain_ids()],
                 "checkpoints": [p for chain in chunk_stores_by_chain(w) for p in chain],
                 **({"forecast": concrete(store("forecast.zarr"), w)} if HAS_PREDICTION else {}),
+                **compare_with_input(),
             }
         ),
     output:
