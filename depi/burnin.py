@@ -27,8 +27,8 @@ import numpy as np
 from depi.kernels import hmc
 from depi.kernels.banded import bordered_cholesky
 from depi.kernels.common import Schedule
-from depi.relax import relax
 from depi.problem import Problem, random_start
+from depi.relax import relax
 
 log = logging.getLogger("depi")
 

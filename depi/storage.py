@@ -58,9 +58,9 @@ import numpy as np
 import zarr
 
 from depi import provenance
+from depi.kernels import KERNELS
 from depi.moments import Moments
 from depi.problem import Observations
-from depi.kernels import KERNELS
 from depi.sampler import ChainState, SamplerSettings, Trace
 from depi.twin import TwinData
 

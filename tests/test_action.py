@@ -1,13 +1,13 @@
 """The action and its gradient against the NumPy reference, finite differences and a
 hand computation."""
 
+import naive
 import numpy as np
 import pytest
 from conftest import random_problem
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import naive
 from depi.models import get_model
 from depi.problem import Observations, Problem
 

@@ -8,7 +8,6 @@ from depi import storage
 from depi.sampler import SamplerSettings, Trace, init_state, sample
 from depi.schedule import phases
 
-
 # Metropolis with the paper's burn-in; HMC after the paper's burn-in (the switch from
 # Metropolis to HMC inside a chunk) and HMC seeded by relaxations.
 KERNELS = [

@@ -2,10 +2,10 @@
 agree with the solved mean and covariance within Monte Carlo error."""
 
 import arviz as az
+import naive
 import numpy as np
 import pytest
 
-import naive
 from depi.models import get_model
 from depi.moments import merge_all
 from depi.problem import Observations, Problem

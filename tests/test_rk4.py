@@ -1,8 +1,8 @@
 """RK4 is 4th order; the vector field matches the reference."""
 
+import naive
 import numpy as np
 
-import naive
 from depi.models import get_model
 from depi.twin import integrate
 

@@ -1,12 +1,12 @@
 """The Metropolis kernel against a reference that recomputes the whole action per move."""
 
+import naive
 import numpy as np
 import pytest
 from conftest import random_problem
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import naive
 from depi.moments import Moments
 from depi.sampler import SamplerSettings, init_state, sample
 

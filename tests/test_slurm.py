@@ -21,7 +21,6 @@ from pathlib import Path
 
 import pytest
 import yaml
-
 from compare import assert_same_stores, assert_same_summary
 from slurm import Cluster, unavailable_reason
 
