@@ -40,7 +40,7 @@ from depi._jit import inline
 from depi.kernels.action import gradient_into
 from depi.kernels.banded import solve_lower, solve_upper
 from depi.kernels.common import GAUSSIAN, Schedule
-from depi.kernels.record import record_step
+from depi.kernels.record import count_whole_move, record_step
 
 NAME = "hmc"
 TEMPLATES = ("gauss_newton", "energy_gradient", "hmc_workspace", "hmc_start", "hmc_transition", "hmc_adapt",
@@ -283,12 +283,9 @@ def hmc_run(path, params, state, target, sched, n_leap, jitter, rng, s0, n_iter,
     m1, D = path.shape
     work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1])
     hmc_start(path, params, target, work)
-    acc_window = rec.acc_window
     for s in range(s0, s0 + n_iter):
         accepted = hmc_transition(path, params, state, target, n_leap, jitter, rng, work)
-        for c in range(3):
-            acc_window[2 * c] += 1 if accepted else 0
-            acc_window[2 * c + 1] += 1
+        count_whole_move(rec.acc_window, accepted)
         hmc_adapt(state, sched, s, accepted)
         record_step(rec, s, 1.0, path, params, target, work[2], work[3], False)
 

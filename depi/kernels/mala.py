@@ -17,7 +17,7 @@ diffusive moves need more of them for the same distance.
 """
 
 from depi.kernels.hmc import DIMS, State, hmc_adapt, hmc_start, hmc_transition, hmc_workspace, init, schedule
-from depi.kernels.record import record_step
+from depi.kernels.record import count_whole_move, record_step
 
 NAME = "mala"
 TEMPLATES = ("mala_run",)
@@ -44,11 +44,8 @@ def mala_run(path, params, state, target, sched, jitter, rng, s0, n_iter, rec):
     m1, D = path.shape
     work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1])
     hmc_start(path, params, target, work)
-    acc_window = rec.acc_window
     for s in range(s0, s0 + n_iter):
         accepted = hmc_transition(path, params, state, target, 1, jitter, rng, work)
-        for c in range(3):
-            acc_window[2 * c] += 1 if accepted else 0
-            acc_window[2 * c + 1] += 1
+        count_whole_move(rec.acc_window, accepted)
         hmc_adapt(state, sched, s, accepted)
         record_step(rec, s, 1.0, path, params, target, work[2], work[3], False)

@@ -58,6 +58,14 @@ class Recorder(NamedTuple):
 
 
 @inline
+def count_whole_move(acc_window, accepted):
+    """A move of the whole state (path and parameters at once) counts in every class."""
+    for c in range(3):
+        acc_window[2 * c] += 1 if accepted else 0
+        acc_window[2 * c + 1] += 1
+
+
+@inline
 def record_step(rec, s, beta, path, params, target, Fc, g, cache_fresh):
     """Record sweep s (see the module doc). ``Fc``, ``g`` hold F and the residuals of
     (path, params) when ``cache_fresh``; otherwise they are scratch and are refilled
