@@ -264,9 +264,7 @@ class Problem:
     def action_parts(self, path, params, beta: float = 1.0) -> tuple[float, float]:
         """(measurement term, model term at beta) of A0."""
         path, params = self.check_path(path), self.check_params(params)
-        meas, model = self.model.kernels.action_parts(
-            path, params, self.y0, self.obs.mask, self.reads, self.Rm, self.Rf, 0.5 * self.dt, self.kind
-        )
+        meas, model = self.model.kernels.action_parts(path, params, self.target)
         return meas, beta * model
 
     def action(self, path, params, beta: float = 1.0) -> float:
@@ -278,10 +276,8 @@ class Problem:
         path, params = self.check_path(path), self.check_params(params)
         gpath = np.empty_like(path)
         gparams = np.empty(self.K)
-        a0 = self.model.kernels.action_gradient(
-            path, params, self.y0, self.obs.mask, self.reads, self.Rm, beta * self.Rf,
-            0.5 * self.dt, self.kind, gpath, gparams,
-        )  # fmt: skip
+        target = self.target._replace(Rf=beta * self.Rf)
+        a0 = self.model.kernels.action_gradient(path, params, target, gpath, gparams)
         return a0, gpath, gparams
 
 

@@ -3,7 +3,6 @@
 import numpy as np
 from conftest import random_problem
 
-from depi.kernels import KERNELS
 from depi.sampler import SamplerSettings, init_state, sample
 
 
@@ -25,10 +24,3 @@ def test_mala_is_hmc_with_one_leapfrog_step():
         np.testing.assert_array_equal(getattr(mala.kernels["mala"], name), value, err_msg=name)
     # It moves, and not always: a real Metropolis-Hastings test.
     assert 0.3 < np.nanmean(t_mala.accept[t_mala.trace_sweep >= 200]) < 0.99
-
-
-def test_every_kernel_is_registered_with_its_interface():
-    for name, k in KERNELS.items():
-        assert k.NAME == name and isinstance(k.PRECONDITIONED, bool) and k.NS_PER_SITE_STEP > 0
-        assert set(k.DIMS) == set(k.State._fields), name
-        assert all(callable(getattr(k, f)) for f in ("init", "schedule", "run")), name

@@ -46,32 +46,33 @@ def model_total(g, Rf):
     return 0.5 * Rf * total
 
 
-def action_parts(path, params, y, mask, reads, Rm, Rf, hdt, kind):
+def action_parts(path, params, target):
     """(measurement term, model term (Rf/2) sum |g|^2) of a path."""
     m1, D = path.shape
     Fc = np.empty((m1, D))
     g = np.empty((m1 - 1, D))
-    fill_cache(path, params, reads, hdt, Fc, g)
-    return measurement_total(path, y, mask, Rm, kind), model_total(g, Rf)
+    fill_cache(path, params, target.reads, target.hdt, Fc, g)
+    return measurement_total(path, target.y, target.mask, target.Rm, target.kind), model_total(g, target.Rf)
 
 
-def action_gradient(path, params, y, mask, reads, Rm, Rf, hdt, kind, gpath, gparams):
+def action_gradient(path, params, target, gpath, gparams):
     """Write dA0/dpath into ``gpath : (m+1, D)`` and dA0/dp into ``gparams : (K,)``.
 
-    Returns A0. Rf here is the effective model weight (beta Rf while annealing).
+    Returns A0. ``target.Rf`` is the effective model weight (beta Rf while annealing).
     """
     m1, D = path.shape
     Fc = np.empty((m1, D))
     g = np.empty((m1 - 1, D))
-    dx = np.empty(reads.shape[1])
+    dx = np.empty(target.reads.shape[1])
     dp = np.empty(params.shape[0])
-    return gradient_into(path, params, y, mask, reads, Rm, Rf, hdt, kind, Fc, g, dx, dp, gpath, gparams)
+    return gradient_into(path, params, target, Fc, g, dx, dp, gpath, gparams)
 
 
-def gradient_into(path, params, y, mask, reads, Rm, Rf, hdt, kind, Fc, g, dx, dp, gpath, gparams):
+def gradient_into(path, params, target, Fc, g, dx, dp, gpath, gparams):
     """:func:`action_gradient` with caller-provided work arrays ``Fc : (m+1, D)``,
     ``g : (m, D)``, ``dx : (R,)``, ``dp : (K,)`` (no allocation: for the HMC kernel).
     On return ``Fc`` and ``g`` hold F and g of the path."""
+    y, mask, reads, Rm, Rf, hdt, kind = target.y, target.mask, target.reads, target.Rm, target.Rf, target.hdt, target.kind
     m1, D = path.shape
     R = reads.shape[1]
     K = params.shape[0]

@@ -168,8 +168,7 @@ def energy_gradient(z, work, target, gz):
             path[n, a] = z[n * D + a]
     for k in range(K):
         params[k] = z[N + k]
-    a0 = gradient_into(path, params, target.y, target.mask, target.reads, target.Rm, target.Rf, target.hdt,
-                       target.kind, Fc, g, dx, dp, gpath, gparams)  # fmt: skip
+    a0 = gradient_into(path, params, target, Fc, g, dx, dp, gpath, gparams)
     for n in range(m1):
         for a in range(D):
             gz[n * D + a] = gpath[n, a]
