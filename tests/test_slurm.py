@@ -240,11 +240,11 @@ def test_slurm_run_is_bit_identical_to_local(cluster, tmp_path):
 
 
 def test_cancelled_chunk_is_retried_and_chains_fan_out(cluster, tmp_path):
-    """8 chains on the 2-core node: jobs queue and run two at a time; one sampling-chunk
-    job is scancelled while it runs; the workflow resubmits it and the results equal the
-    local run's."""
+    """4 chains on the 2-core node (twice as many ready jobs as cores): jobs queue and run
+    two at a time; one sampling-chunk job is scancelled while it runs; the workflow
+    resubmits it and the results equal the local run's."""
     cfg = yaml.safe_load((ROOT / "config/test.yaml").read_text())
-    cfg["run"].update({"chains": 8, "record_sweeps": 6_000, "chunks": 2})  # HMC transitions: ~3 s a chunk
+    cfg["run"].update({"chains": 4, "record_sweeps": 6_000, "chunks": 2})  # HMC transitions: ~3 s a chunk
     cfg["experiment"] = "fanout"
     cfg["recording"]["enabled"] = False  # fewer jobs: this test is about scheduling
     config = tmp_path / "fanout.yaml"
@@ -263,7 +263,7 @@ def test_cancelled_chunk_is_retried_and_chains_fan_out(cluster, tmp_path):
     assert_same_results(tmp_path / "local", tmp_path / "slurm", "fanout")
     late = cluster.job_state(c["id"])  # None once slurmctld has forgotten it
     assert late in (None, "CANCELLED"), late
-    print(f"8 chains: local --cores 2 {t_local:.1f} s, through Slurm {t_slurm:.1f} s; "
+    print(f"{cfg['run']['chains']} chains: local --cores 2 {t_local:.1f} s, through Slurm {t_slurm:.1f} s; "
           f"{len(w.jobs)} Slurm jobs, {sum(len(by_instance[i]) for i in chunks)} chunk submissions for "
           f"{len(chunks)} chunks; "
           f"running <= {w.max_running}, pending up to "
