@@ -28,7 +28,7 @@ from depi.kernels import KERNELS
 from depi.kernels.record import Recorder
 from depi.moments import Moments
 from depi.problem import Problem, random_start
-from depi.schedule import SamplerSettings, _check_int, phases
+from depi.schedule import SamplerSettings, check_int, phases
 
 __all__ = ["ChainState", "Progress", "SamplerSettings", "Trace", "init_state", "sample"]
 
@@ -183,9 +183,9 @@ def sample(
     state and the number of sweeps. ``snapshot_every`` and ``moments_every`` (0: off)
     fill the trace's recording-only arrays; they do not change the chain either.
     """
-    _check_int("n_sweeps", n_sweeps, 0)
-    _check_int("snapshot_every", snapshot_every, 0)
-    _check_int("moments_every", moments_every, 0)
+    check_int("n_sweeps", n_sweeps, 0)
+    check_int("snapshot_every", snapshot_every, 0)
+    check_int("moments_every", moments_every, 0)
     path = problem.check_path(state.path, "state.path")
     params = problem.check_params(state.params, "state.params")
     state.path, state.params = path, params

@@ -131,9 +131,9 @@ class SamplerSettings:
         if not isinstance(self.burnin, str) or self.burnin not in BURNINS:
             raise ValueError(f"burnin: must be one of {list(BURNINS)}, got {self.burnin!r}")
         for name in ("relax_starts", "relax_ladder", "hmc_leapfrog", "hmc_adapt_every"):
-            _check_int(name, getattr(self, name), 1)
-        _check_int("hmc_warmup", self.hmc_warmup, 0)
-        _check_int("relax_transitions", self.relax_transitions, 0)
+            check_int(name, getattr(self, name), 1)
+        check_int("hmc_warmup", self.hmc_warmup, 0)
+        check_int("relax_transitions", self.relax_transitions, 0)
         if not (is_number(self.hmc_target_accept) and 0.0 < self.hmc_target_accept < 1.0):
             raise ValueError(f"hmc_target_accept: must be in (0, 1), got {self.hmc_target_accept!r}")
         if not (is_number(self.hmc_jitter) and 0.0 <= self.hmc_jitter < 1.0):
@@ -141,9 +141,9 @@ class SamplerSettings:
         if not (is_number(self.beta0) and 0.0 < self.beta0 <= 1.0):
             raise ValueError(f"beta0: must be in (0, 1], got {self.beta0!r}")
         for name in ("anneal_sweeps", "settle_sweeps"):
-            _check_int(name, getattr(self, name), 0)
+            check_int(name, getattr(self, name), 0)
         for name in ("thin", "end_stride", "trace_stride", "adapt_every"):
-            _check_int(name, getattr(self, name), 1)
+            check_int(name, getattr(self, name), 1)
         if not (is_number(self.target_accept) and 0.0 < self.target_accept < 1.0):
             raise ValueError(f"target_accept: must be in (0, 1), got {self.target_accept!r}")
         for name in ("adapt_gain", "initial_step", "relax_gtol", "hmc_step"):
@@ -208,8 +208,9 @@ def phases(settings: SamplerSettings) -> list[Phase]:
     return out
 
 
-def _check_int(name, value, minimum):
+def check_int(name, value, minimum):
+    """``ValueError`` naming ``name`` unless ``value`` is an int (not a bool, not a float)
+    >= ``minimum``. (Stricter than :func:`depi.problem.integer`, which takes integral
+    floats: schedule counts must be exact integers.)"""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ValueError(f"{name}: must be an integer >= {minimum}, got {value!r}")
-
-
