@@ -79,10 +79,8 @@ import numpy as np
 
 from depi import config
 from depi.burnin import seed_by_relaxation
-from depi.experiment import make_problem
-from depi.models import get_model
+from depi.experiment import make_problem, twin_data
 from depi.sampler import SamplerSettings, init_state, sample
-from depi.twin import make_twin
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -216,11 +214,7 @@ def main(argv=None):
     print(f"load average at start: {' '.join(f'{v:.2f}' for v in os.getloadavg())}", flush=True)
 
     cfg = config.load(ROOT / "config" / "config.yaml")
-    t = cfg.twin
-    model = get_model(cfg.model.name)
-    data = make_twin(model, cfg.model.D, [t.params[n] for n in model.param_names], dt=t.dt, m=t.m, m_pred=0,
-                     spinup_steps=t.spinup_steps, sigma=t.sigma, observed=t.observed, obs_stride=t.obs_stride,
-                     seed=t.seed, obs_until=t.obs_until)  # fmt: skip
+    data = twin_data(cfg, m_pred=0)
     problem = make_problem(cfg, data)
     start = seed_by_relaxation(problem, cfg.sampler, np.random.default_rng(0))[:2]
     print(f"start: relaxed path, A0 = {problem.action(*start):.2f}, f = {start[1][0]:.3f}", flush=True)

@@ -31,19 +31,14 @@ def main() -> None:
     from bench_ess import ROOT, jax_potential
 
     from depi import config
-    from depi.experiment import make_problem
-    from depi.models import get_model
-    from depi.twin import make_twin
+    from depi.experiment import make_problem, twin_data
 
     cfg = config.load(ROOT / "config" / "config.yaml")
-    t = cfg.twin
-    model = get_model(cfg.model.name)
-    data = make_twin(model, cfg.model.D, [t.params[n] for n in model.param_names], dt=t.dt, m=t.m, m_pred=0,
-                     spinup_steps=t.spinup_steps, sigma=t.sigma, observed=t.observed, obs_stride=t.obs_stride,
-                     seed=t.seed, obs_until=t.obs_until)  # fmt: skip
+    m = cfg.twin.m
+    data = twin_data(cfg, m_pred=0)
     problem = make_problem(cfg, data)
     grad = jax.grad(jax_potential(problem))
-    z0 = {"x": jnp.asarray(data.truth[: t.m + 1]), "f": jnp.asarray(8.17)}
+    z0 = {"x": jnp.asarray(data.truth[: m + 1]), "f": jnp.asarray(8.17)}
 
     @jax.jit
     def loop(z):
@@ -58,7 +53,7 @@ def main() -> None:
     loop(z0)["f"].block_until_ready()
     jax_us, jax_cpu_us = (time.perf_counter() - w) / N * 1e6, (time.process_time() - c) / N * 1e6
 
-    path, params = np.ascontiguousarray(data.truth[: t.m + 1]), np.array([8.17])
+    path, params = np.ascontiguousarray(data.truth[: m + 1]), np.array([8.17])
     problem.gradient(path, params)  # compile
     w = time.perf_counter()
     for _ in range(N):

@@ -30,9 +30,7 @@ import numpy as np
 
 from depi import config
 from depi.burnin import seed_by_relaxation
-from depi.experiment import make_problem
-from depi.models import get_model
-from depi.twin import make_twin
+from depi.experiment import make_problem, twin_data
 
 ROOT = Path(__file__).resolve().parents[1]
 METHODS = {
@@ -47,13 +45,9 @@ def main(argv=None):
     ap.add_argument("--starts", type=int, default=8)
     args = ap.parse_args(argv)
     cfg = config.load(ROOT / "config" / "config.yaml")
-    model = get_model(cfg.model.name)
     out = {}
     for seed in [int(s) for s in args.seeds.split(",")]:
-        t = cfg.twin
-        data = make_twin(model, cfg.model.D, [t.params[n] for n in model.param_names], dt=t.dt, m=t.m, m_pred=0,
-                         spinup_steps=t.spinup_steps, sigma=t.sigma, observed=t.observed,
-                         obs_stride=t.obs_stride, seed=seed, obs_until=t.obs_until)  # fmt: skip
+        data = twin_data(cfg, m_pred=0, seed=seed)
         problem = make_problem(cfg, data)
         found = {}
         for name, change in METHODS.items():

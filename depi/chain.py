@@ -17,10 +17,9 @@ import numpy as np
 
 from depi import recording, storage
 from depi.config import ExperimentConfig
-from depi.experiment import chain_seed, chunk_bounds, load_data, make_problem, twin_fingerprint
+from depi.experiment import chain_seed, chunk_bounds, load_data, make_problem, twin_data, twin_fingerprint
 from depi.models import get_model
 from depi.sampler import Progress, init_state, sample
-from depi.twin import make_twin
 
 __all__ = ["anneal", "chain_recording", "chunk", "twin"]
 
@@ -42,13 +41,7 @@ def twin(cfg: ExperimentConfig, out: Path) -> None:
     """Generate the twin data: truth over both windows and noisy observations."""
     model = get_model(cfg.model.name)
     t = cfg.twin
-    missing = sorted(set(model.param_names) - set(t.params))
-    if missing:
-        raise ValueError(f"twin.params.{missing[0]}: missing true value")
-    params = [float(t.params[n]) for n in model.param_names]
-    data = make_twin(model, cfg.model.D, params, dt=t.dt, m=t.m, m_pred=t.m_pred, spinup_steps=t.spinup_steps,
-                     sigma=t.sigma, observed=t.observed, obs_stride=t.obs_stride, seed=t.seed,
-                     obs_until=t.obs_until)  # fmt: skip
+    data = twin_data(cfg)
     storage.save_twin(out, data, model.name, model.param_names, started=time.time(),
                       fingerprint=twin_fingerprint(cfg))
     log.info("twin: D=%d m=%d (+%d predicted), %d observations -> %s", cfg.model.D, t.m, t.m_pred,

@@ -10,6 +10,7 @@ another configuration is refused by name, never merged or continued.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -19,24 +20,28 @@ from depi import provenance, storage
 from depi.config import ExperimentConfig
 from depi.models import get_model
 from depi.problem import Problem
-from depi.twin import TwinData
+from depi.twin import TwinData, make_twin
 
 __all__ = ["chain_seed", "chunk_bounds", "fingerprint", "landscape_fingerprint", "load_data", "make_problem",
-           "model_fingerprint", "twin_fingerprint"]  # fmt: skip
+           "model_fingerprint", "twin_data", "twin_fingerprint"]  # fmt: skip
 
 
 def make_problem(cfg: ExperimentConfig, twin: TwinData) -> Problem:
     """The sampling problem: the configured model (with its configured bounds) on the
     twin's observations, at the action's Rm, Rf and measurement."""
-    model = get_model(cfg.model.name)
-    bounds = None
-    if cfg.model.bounds:
-        unknown = sorted(set(cfg.model.bounds) - set(model.param_names))
-        if unknown:
-            raise ValueError(f"model.bounds.{unknown[0]}: {model.name} has no such parameter")
-        bounds = tuple(tuple(cfg.model.bounds.get(n, b)) for n, b in zip(model.param_names, model.param_bounds))
     a = cfg.action
-    return Problem(model, twin.obs, Rm=a.Rm, Rf=a.Rf, measurement=a.measurement, bounds=bounds)
+    return Problem(get_model(cfg.model.name), twin.obs, Rm=a.Rm, Rf=a.Rf, measurement=a.measurement,
+                   bounds=tuple(cfg.model.param_bounds.values()))  # fmt: skip
+
+
+def twin_data(cfg: ExperimentConfig, **overrides) -> TwinData:
+    """The twin data the config's ``twin`` section (with ``overrides`` of its fields,
+    e.g. ``m_pred=0``) generates for its model."""
+    model = get_model(cfg.model.name)
+    t = dataclasses.replace(cfg.twin, **overrides)
+    return make_twin(model, cfg.model.D, [float(t.params[n]) for n in model.param_names], dt=t.dt, m=t.m,
+                     m_pred=t.m_pred, spinup_steps=t.spinup_steps, sigma=t.sigma, observed=t.observed,
+                     obs_stride=t.obs_stride, seed=t.seed, obs_until=t.obs_until)  # fmt: skip
 
 
 def chunk_bounds(cfg: ExperimentConfig) -> list[tuple[int, int]]:

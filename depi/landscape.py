@@ -19,7 +19,7 @@ import numpy as np
 
 from depi import plots, provenance, storage
 from depi.config import ExperimentConfig
-from depi.experiment import landscape_fingerprint, make_problem, twin_fingerprint
+from depi.experiment import landscape_fingerprint, twin_fingerprint
 from depi.models import get_model
 from depi.problem import Observations, Problem, random_start
 from depi.relax import relax
@@ -62,7 +62,7 @@ def landscape_problem(cfg: ExperimentConfig, data: TwinData, L: int, Rf: float) 
     obs = Observations(y=np.where(mask, data.obs.y, np.nan), mask=mask, dt=data.obs.dt, t0=data.obs.t0)
     model = get_model(cfg.model.name)
     return Problem(model, obs, Rm=cfg.landscape.Rm, Rf=float(Rf), measurement="gaussian",
-                   bounds=make_problem(cfg, data).bounds)
+                   bounds=tuple(cfg.model.param_bounds.values()))
 
 
 def batch_starts(cfg: ExperimentConfig, batch: int) -> range:

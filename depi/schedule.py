@@ -179,7 +179,8 @@ def estimated_seconds(settings: SamplerSettings, sites: int, start: int, stop: i
     (plus the seeding relaxations when start is 0), from each kernel's rate."""
     seconds = 0.0
     for p in phases(settings):
-        n = max(0, min(stop, stop if p.stop is None else p.stop) - max(start, p.start))
+        end = stop if p.stop is None else min(stop, p.stop)
+        n = max(0, end - max(start, p.start))
         seconds += n * KERNELS[p.kernel].transition_seconds(settings, sites)
     if start == 0 and settings.burnin == "relax":
         seconds += settings.relax_starts * settings.relax_ladder * sites * RELAX_SECONDS_PER_SITE_STEP
