@@ -27,7 +27,8 @@ def main():
     paper = TwinConfig()  # the paper's twin, without the prediction window
     twin = make_twin(model, 20, [paper.params["f"]], dt=paper.dt, m=paper.m, m_pred=0,
                      spinup_steps=paper.spinup_steps, sigma=paper.sigma, observed=paper.observed,
-                     obs_stride=paper.obs_stride, seed=paper.seed, obs_until=None)  # fmt: skip
+                     obs_stride=paper.obs_stride, seed=paper.seed, obs_until=None, x0=None,
+                     inputs=None)  # fmt: skip
     out = {}
     for Rf in (100.0, 500.0):
         problem = Problem(model, twin.obs, Rm=50.0, Rf=Rf, measurement="gaussian")

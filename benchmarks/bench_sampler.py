@@ -33,7 +33,7 @@ def bench(D, scale, m=80):
     paper = TwinConfig()
     twin = make_twin(model, D, [8.17], dt=paper.dt, m=m, m_pred=0, spinup_steps=paper.spinup_steps,
                      sigma=paper.sigma, observed=observed_set(D), obs_stride=paper.obs_stride, seed=1,
-                     obs_until=None)  # fmt: skip
+                     obs_until=None, x0=None, inputs=None)  # fmt: skip
     problem = Problem(model, twin.obs, Rm=8.0, Rf=100.0, measurement="gaussian")
     anneal, settle, record = (max(int(n * scale), 1) for n in (200_000, 100_000, 1_200_000))
     settings = SamplerSettings(anneal_sweeps=anneal, settle_sweeps=settle)

@@ -61,8 +61,8 @@ def seed_by_relaxation(problem: Problem, settings, rng: np.random.Generator):
 def hmc_transitions(problem: Problem, beta: float, path, params, rng, step, n: int, settings) -> None:
     """``n`` HMC transitions at Rf -> beta Rf from (path, params), in place, preconditioned
     at the start and adapting ``step[0]`` every ``hmc_adapt_every`` (nothing recorded)."""
-    target = problem.target._replace(Rf=beta * problem.Rf)
-    band, border = gauss_newton_factor(problem, path, params, Rf=beta * problem.Rf)
+    target = problem.target._replace(Rf=beta * problem.target.Rf)
+    band, border = gauss_newton_factor(problem, path, params, beta=beta)
     state = hmc.State(step, np.zeros(1, np.int64), band, border)
     sched = Schedule(0, 1.0, 0, True, settings.hmc_adapt_every, float(settings.adapt_gain),
                      float(settings.hmc_target_accept))  # fmt: skip
@@ -70,15 +70,14 @@ def hmc_transitions(problem: Problem, beta: float, path, params, rng, step, n: i
                                       float(settings.hmc_jitter), rng, int(n))  # fmt: skip
 
 
-def gauss_newton_factor(problem: Problem, path, params, ridge: float = 0.0, Rf: float | None = None):
+def gauss_newton_factor(problem: Problem, path, params, ridge: float = 0.0, beta: float = 1.0):
     """(band, border): the bordered band Cholesky factor (:mod:`depi.kernels.banded`) of
-    the Gauss-Newton Hessian of A0 at (path, params), with model weight ``Rf`` (default
-    the problem's)."""
+    the Gauss-Newton Hessian of A0 at (path, params), with the model weights Rf -> beta Rf."""
     N, D, K = (problem.m + 1) * problem.D, problem.D, problem.K
     band = np.zeros((N, 2 * D))
     border = np.zeros((N + K, K))
     C = np.zeros((K, K))
-    target = problem.target._replace(Rf=float(problem.Rf if Rf is None else Rf))
+    target = problem.target._replace(Rf=float(beta * problem.target.Rf))
     problem.model.kernels.gauss_newton(problem.check_path(path), problem.check_params(params), target, float(ridge),
                                        band, border, C)  # fmt: skip
     try:

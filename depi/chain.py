@@ -17,8 +17,14 @@ import numpy as np
 
 from depi import recording, storage
 from depi.config import ExperimentConfig
-from depi.experiment import chain_seed, chunk_bounds, load_data, make_problem, twin_data, twin_fingerprint
-from depi.models import get_model
+from depi.experiment import (
+    chain_seed,
+    chunk_bounds,
+    experiment_data,
+    load_data,
+    make_problem,
+    twin_fingerprint,
+)
 from depi.sampler import Progress, init_state, sample
 
 __all__ = ["anneal", "chain_recording", "chunk", "twin"]
@@ -38,14 +44,15 @@ def _progress_logger(name: str):
 
 
 def twin(cfg: ExperimentConfig, out: Path) -> None:
-    """Generate the twin data: truth over both windows and noisy observations."""
-    model = get_model(cfg.model.name)
-    t = cfg.twin
-    data = twin_data(cfg)
+    """The experiment's data: a twin (truth over both windows and noisy observations),
+    or the observations and known inputs of the data file."""
+    model = cfg.model.model
+    data = experiment_data(cfg)
+    source = "twin" if cfg.data.observations is None else str(cfg.data.observations)
     storage.save_twin(out, data, model.name, model.param_names, started=time.time(),
-                      fingerprint=twin_fingerprint(cfg))
-    log.info("twin: D=%d m=%d (+%d predicted), %d observations -> %s", cfg.model.D, t.m, t.m_pred,
-             int(data.obs.mask.sum()), out)  # fmt: skip
+                      fingerprint=twin_fingerprint(cfg), input_names=model.input_names, source=source)  # fmt: skip
+    log.info("data (%s): D=%d m=%d (+%d predicted), %d observations -> %s", source, cfg.model.D, data.obs.m,
+             data.m_pred, int(data.obs.mask.sum()), out)  # fmt: skip
 
 
 def _advance(cfg, twin_path, chain, previous, start, stop, out, name) -> None:
@@ -98,7 +105,7 @@ def chain_recording(cfg: ExperimentConfig, twin_path: Path, chain: int, checkpoi
                     "off?); the recording has scalars only", chain)  # fmt: skip
     t0 = time.perf_counter()
     recording.write(out, experiment=cfg.experiment, chain=chain, obs=data.obs, truth=data.truth, traces=traces,
-                    param_names=get_model(cfg.model.name).param_names)  # fmt: skip
+                    param_names=cfg.model.model.param_names)  # fmt: skip
     log.info("recording: %d path snapshots from %d checkpoints in %.2f s -> %s (%.1f MB)",
              sum(t.snap_sweep.size for t in traces), len(traces), time.perf_counter() - t0, out,
              out.stat().st_size / 1e6)  # fmt: skip

@@ -14,13 +14,17 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import yaml
 
+from depi import datafile
 from depi.kernels.common import MEASUREMENTS
 from depi.models import get_model, known_models
 from depi.models.base import Model
+from depi.models.userfile import check_model, load_model_file
 from depi.problem import finite_number, integer, is_number
 from depi.schedule import SamplerSettings
+from depi.twin import twin_inputs
 
 # Experiment names become directories under results/: letters, digits, '_', '-' and
 # inner dots (no '.', '..', leading or trailing dot, '/' or '\\').
@@ -97,15 +101,34 @@ def _model(name) -> Model:
 
 @dataclass(frozen=True)
 class ModelConfig:
+    """A shipped model by ``name``, or the user's own model ``file`` (a path relative to
+    the working directory; it wins over ``name``, which then becomes the file's model
+    name). See :mod:`depi.models.base` for what a model file defines."""
+
     name: str = "lorenz96"
     D: int = 20
     bounds: dict[str, tuple[float, float]] | None = None  # per parameter name
+    file: str | None = None
 
     def __post_init__(self):
-        model = _model(self.name)
+        if self.file is not None:
+            if not isinstance(self.file, str) or not self.file:
+                raise ValueError(f"file: must be the path of a model file (.py), got {self.file!r}")
+            try:
+                model = load_model_file(self.file)
+            except ValueError as exc:
+                raise ValueError(f"file: {exc}") from None
+            object.__setattr__(self, "name", model.name)
+        else:
+            model = _model(self.name)
         if not isinstance(self.D, int) or isinstance(self.D, bool):
             raise ValueError(f"D: must be an integer, got {self.D!r}")
         model.check_D(self.D)  # "D: lorenz96 needs D >= 4, got 3"
+        if self.file is not None:
+            try:
+                check_model(model, self.D)
+            except ValueError as exc:
+                raise ValueError(f"file: {exc}") from None
         if self.bounds is None:
             return
         if not isinstance(self.bounds, dict):
@@ -122,9 +145,14 @@ class ModelConfig:
                 raise ValueError(f"bounds.{name}: need finite numbers low < high, got {list(pair)!r}")
 
     @property
+    def model(self) -> Model:
+        """The configured model (loaded once per file and content)."""
+        return load_model_file(self.file) if self.file is not None else get_model(self.name)
+
+    @property
     def param_bounds(self) -> dict[str, tuple[float, float]]:
         """Each parameter's prior support: ``bounds`` where given, else the model's default."""
-        model = get_model(self.name)
+        model = self.model
         given = self.bounds or {}
         return {n: tuple(map(float, given.get(n, b))) for n, b in zip(model.param_names, model.param_bounds)}
 
@@ -141,6 +169,8 @@ class TwinConfig:
     obs_stride: int = 2
     obs_until: int | None = None  # last n with observations (default: m)
     seed: int = 2026
+    x0: tuple[float, ...] | None = None  # state the spin-up starts from (default: a N(0, 1) draw)
+    inputs: dict[str, dict] | None = None  # per known input of the model: its generator (depi.inputs)
 
     def __post_init__(self):
         if not isinstance(self.params, dict):
@@ -159,19 +189,65 @@ class TwinConfig:
         if until is not None and (isinstance(until, bool) or not isinstance(until, int) or not 0 <= until <= self.m):
             raise ValueError(f"obs_until: must be an integer in [0, twin.m = {self.m}], got {until!r}")
         _int("seed", self.seed, 0)
+        if self.x0 is not None:
+            if isinstance(self.x0, (str, bytes, dict)) or not hasattr(self.x0, "__iter__"):
+                raise ValueError(f"x0: must be a list of numbers (one per component), got {self.x0!r}")
+            object.__setattr__(self, "x0", tuple(finite_number(f"x0[{i}]", v) for i, v in enumerate(self.x0)))
+        if self.inputs is not None and not isinstance(self.inputs, dict):
+            raise ValueError(f"inputs: must map the model's input names to generators, got {self.inputs!r}")
 
 
 @dataclass(frozen=True)
 class ActionConfig:
-    Rm: float = 8.0
-    Rf: float = 100.0
+    """The action's weights: ``Rm`` one number, or one per observed component (ascending
+    component index; for Gaussian noise of sd sigma_l, Rm_l = 1 / sigma_l^2); ``Rf`` one
+    number, or one per state component."""
+
+    Rm: float | tuple[float, ...] = 8.0
+    Rf: float | tuple[float, ...] = 100.0
     measurement: str = "gaussian"
 
     def __post_init__(self):
-        _positive("Rm", self.Rm)
-        _positive("Rf", self.Rf)
+        for name in ("Rm", "Rf"):
+            value = getattr(self, name)
+            if isinstance(value, (tuple, list)):
+                if not value:
+                    raise ValueError(f"{name}: an empty list (give one number, or one per component)")
+                object.__setattr__(self, name, tuple(_positive(f"{name}[{i}]", v) for i, v in enumerate(value)))
+            else:
+                _positive(name, value)
         if not isinstance(self.measurement, str) or self.measurement not in MEASUREMENTS:
             raise ValueError(f"measurement: must be one of {sorted(MEASUREMENTS)}, got {self.measurement!r}")
+
+    def Rm_per_component(self, observed, D: int) -> float | tuple[float, ...]:
+        """Rm for :class:`depi.problem.Problem`: the number, or a (D,) tuple with each
+        observed component's weight (1.0, unused, for the others)."""
+        if not isinstance(self.Rm, tuple):
+            return self.Rm
+        observed = sorted(int(c) for c in observed)
+        if len(self.Rm) != len(observed):
+            raise ValueError(f"action.Rm: has {len(self.Rm)} values, but {len(observed)} components are observed "
+                             f"({observed}): give one number, or one per observed component")  # fmt: skip
+        full = [1.0] * D
+        for c, w in zip(observed, self.Rm):
+            full[c] = w
+        return tuple(full)
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """Observations from a file instead of a twin experiment (see :mod:`depi.datafile`):
+    ``observations`` a .csv, .nc or .zarr path relative to the working directory; its last
+    ``m_pred`` rows are the prediction window (their inputs drive the forecast, their
+    observations are held out)."""
+
+    observations: str | None = None
+    m_pred: int = 0
+
+    def __post_init__(self):
+        if self.observations is not None and (not isinstance(self.observations, str) or not self.observations):
+            raise ValueError(f"observations: must be the path of a data file, got {self.observations!r}")
+        _int("m_pred", self.m_pred, 0)
 
 
 @dataclass(frozen=True)
@@ -326,6 +402,7 @@ class ExperimentConfig:
     recording: RecordingConfig = field(default_factory=RecordingConfig)
     landscape: LandscapeConfig = field(default_factory=LandscapeConfig)
     seeds: SeedsConfig = field(default_factory=SeedsConfig)
+    data: DataConfig = field(default_factory=DataConfig)
 
     def __post_init__(self):
         _safe_name("experiment", self.experiment)
@@ -337,11 +414,39 @@ class ExperimentConfig:
 
     def _check_across_sections(self) -> None:
         """What no single section can check: everything the pipeline would otherwise
-        find only when a job runs."""
-        model = get_model(self.model.name)
+        find only when a job runs (the data file is read here, so a bad one fails before
+        anything is written)."""
+        model = self.model.model
         D = self.model.D
+        a = self.action
+        if isinstance(a.Rf, tuple) and len(a.Rf) != D:
+            raise ValueError(f"action.Rf: has {len(a.Rf)} values, need one number or one per state component "
+                             f"(model.D = {D}: {', '.join(model.component_names(D))})")  # fmt: skip
+        if self.data.observations is not None:
+            if self.mode != "sampling":
+                raise ValueError(f"data.observations: mode {self.mode} needs a twin experiment (its truth and "
+                                 "observation sets); sample observations from a file in mode sampling")  # fmt: skip
+            data = self.data_file()
+            m = data.t.shape[0] - 1 - self.data.m_pred
+            if m < 1:
+                raise ValueError(f"data.m_pred: {self.data.m_pred} of the {data.t.shape[0]} rows of "
+                                 f"{self.data.observations} leave fewer than 2 for the window")  # fmt: skip
+            observed = np.flatnonzero(data.mask[: m + 1].any(axis=0))
+            if observed.size == 0:
+                raise ValueError(f"data.observations: {self.data.observations} has no observations in the window "
+                                 f"(rows 0..{m}; the last {self.data.m_pred} rows are the prediction window)")  # fmt: skip
+            a.Rm_per_component(observed, D)
+            self._check_figures(D)
+            return
         t = self.twin
         _in_state("twin.observed", t.observed, D)
+        a.Rm_per_component(t.observed, D)
+        if t.x0 is not None and len(t.x0) != D:
+            raise ValueError(f"twin.x0: has {len(t.x0)} values, need one per component (model.D = {D})")
+        try:
+            twin_inputs(model, t.inputs, t.dt * np.arange(2.0))
+        except ValueError as exc:
+            raise ValueError(f"twin.{exc}") from None
         names = model.param_names
         for name in names:
             if name not in t.params:
@@ -356,13 +461,7 @@ class ExperimentConfig:
                 where = "model.bounds" if name in (self.model.bounds or {}) else f"{model.name}'s defaults"
                 raise ValueError(f"twin.params.{name}: true value {t.params[name]!r} is outside its bounds "
                                  f"[{lo}, {hi}] ({where})")  # fmt: skip
-        if self.mode == "sampling":  # the figures are drawn in sampling mode only
-            comps = self.figures.resolve(D)
-            _in_state("figures.components", comps, D)
-            if comps and max(comps) > MAX_COMPONENT:
-                raise ValueError(f"figures.components: 'all' with model.D = {D} gives components past "
-                                 f"{MAX_COMPONENT} (figure files are named with two digits): "
-                                 "list them")  # fmt: skip
+        self._check_figures(D)
         if self.mode == "landscape":
             sets = self.landscape.observed_sets
             if not sets:
@@ -373,6 +472,32 @@ class ExperimentConfig:
                 if missing:
                     raise ValueError(f"landscape.observed_sets.{L}: components {missing} are not in "
                                      "twin.observed")  # fmt: skip
+
+    def _check_figures(self, D: int) -> None:
+        if self.mode == "sampling":  # the figures are drawn in sampling mode only
+            comps = self.figures.resolve(D)
+            _in_state("figures.components", comps, D)
+            if comps and max(comps) > MAX_COMPONENT:
+                raise ValueError(f"figures.components: 'all' with model.D = {D} gives components past "
+                                 f"{MAX_COMPONENT} (figure files are named with two digits): "
+                                 "list them")  # fmt: skip
+
+    def data_file(self) -> datafile.DataFile:
+        """The observation file's contents (``data.observations``), checked against the model."""
+        model = self.model.model
+        return _read_data(self.data.observations, model.component_names(self.model.D), model.input_names)
+
+    @property
+    def m(self) -> int:
+        """The window's last grid index."""
+        if self.data.observations is None:
+            return self.twin.m
+        return self.data_file().t.shape[0] - 1 - self.data.m_pred
+
+    @property
+    def m_pred(self) -> int:
+        """Steps of the prediction window beyond t_m."""
+        return self.twin.m_pred if self.data.observations is None else self.data.m_pred
 
     @property
     def total_sweeps(self) -> int:
@@ -385,6 +510,24 @@ class ExperimentConfig:
         """This experiment on twin data set ``seed`` (the seed ensemble's members)."""
         return dataclasses.replace(self, twin=dataclasses.replace(self.twin, seed=int(seed)))
 
+
+def _read_data(path: str, components, input_names) -> datafile.DataFile:
+    """:func:`depi.datafile.read_observations`, read once per file version."""
+    p = Path(path)
+    try:
+        st = p.stat()
+    except OSError:
+        raise ValueError(f"data.observations: {path}: no such file or directory") from None
+    key = (str(p.resolve()), st.st_mtime_ns, st.st_size, tuple(components), tuple(input_names))
+    if key not in _DATA_CACHE:
+        try:
+            _DATA_CACHE[key] = datafile.read_observations(path, component_names=components, input_names=input_names)
+        except ValueError as exc:
+            raise ValueError(f"data.observations: {exc}") from None
+    return _DATA_CACHE[key]
+
+
+_DATA_CACHE: dict = {}
 
 MODES = ("sampling", "landscape", "seeds")
 LANDSCAPE_METHODS = ("flow", "lbfgs")  # depi.relax.relax's methods
@@ -400,6 +543,7 @@ _SECTIONS = {
     "recording": RecordingConfig,
     "landscape": LandscapeConfig,
     "seeds": SeedsConfig,
+    "data": DataConfig,
 }
 
 
@@ -418,6 +562,9 @@ def _build(cls, data, where: str):
             continue
         if isinstance(default, bool) or default is None or isinstance(default, (dict, tuple)):
             values[name] = tuple(value) if isinstance(value, list) else value
+            continue
+        if isinstance(default, float) and isinstance(value, list):  # a per-component list (the class checks it)
+            values[name] = tuple(value)
             continue
         if isinstance(default, int) and (isinstance(value, bool) or not isinstance(value, int)):
             raise ValueError(f"{where}.{name}: must be an integer, got {value!r}")

@@ -42,8 +42,10 @@ The time grid
 -------------
 At least 2 times, strictly increasing and uniform: with dt = (t[N-1] - t[0]) / (N - 1),
 every time must satisfy |t_n - (t_0 + n dt)| <= 1e-9 * max(1, |t_n|) (so rounding in a
-grid written as ``0.02 * n`` is accepted). That dt is the grid step reported, and t_0 =
-t[0]; the times themselves are returned as read.
+grid written as ``0.02 * n`` is accepted). The grid step reported is the shortest decimal
+(at most 12 significant digits) within 1e-12 of that dt, relative, that satisfies the same
+bound (0.02, not 0.020000000000000004), else that dt; t_0 = t[0]; the times are returned
+as read.
 """
 
 from __future__ import annotations
@@ -444,6 +446,9 @@ def _check(name: str, cols: _Columns, components, inputs) -> DataFile:
     grid = t0 + np.arange(N) * dt
     if (bad := np.flatnonzero(np.abs(t - grid) > GRID_RTOL * np.maximum(1.0, np.abs(t)))).size:
         n = int(bad[0])
+    else:
+        dt = _round_step(t, t0, dt)
+    if bad.size:
         raise ValueError(
             f"{name}: {cols.row(n)}, {where}: time {float(t[n])!r} is off the uniform grid t0 + n*dt: "
             f"expected {float(grid[n])!r} (n = {n}, t0 = {t0!r}, dt = {dt!r} from the first and last times), "
@@ -486,6 +491,19 @@ def _check(name: str, cols: _Columns, components, inputs) -> DataFile:
 
 
 # --- writing -------------------------------------------------------------------------
+
+
+def _round_step(t: np.ndarray, t0: float, dt: float) -> float:
+    """The shortest decimal step (at most 12 significant digits) within 1e-12 of ``dt``
+    (relative) whose grid fits ``t``, else ``dt``: a grid written from ``0.05 * n`` gives
+    exactly 0.05 back, so sampling a file written from a twin is bit-identical to the twin."""
+    tol = GRID_RTOL * np.maximum(1.0, np.abs(t))
+    for digits in range(1, 13):
+        candidate = float(f"{dt:.{digits}g}")
+        close = abs(candidate - dt) <= 1e-12 * dt  # a rounding of the estimate, not another step
+        if close and np.all(np.abs(t - (t0 + np.arange(t.size) * candidate)) <= tol):
+            return candidate
+    return dt
 
 
 def _check_arrays(name, t, y, mask, inputs, component_names, input_names):

@@ -14,6 +14,7 @@ import numpy as np
 
 from depi.models.base import Model
 from depi.moments import Moments
+from depi.problem import known_inputs
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,8 +43,10 @@ def forecast(
     steps: int,
     mean_x: np.ndarray | None = None,
     mean_params: np.ndarray | None = None,
+    inputs: np.ndarray | None = None,
 ) -> Forecast:
-    """Integrate the ensemble ``end_x : (E, D)`` with ``end_params : (E, K)`` for ``steps``.
+    """Integrate the ensemble ``end_x : (E, D)`` with ``end_params : (E, K)`` for ``steps``,
+    with the known inputs ``inputs : (steps+1, U)`` from t_m on (if the model has inputs).
 
     ``mean_x`` and ``mean_params`` default to the ensemble's own means; pass the
     chain's conditional means (from all recorded sweeps) to use those instead.
@@ -58,10 +61,11 @@ def forecast(
     if int(steps) != steps or steps < 1:
         raise ValueError(f"steps: must be an integer >= 1, got {steps!r}")
     reads = model.read_table(D)
+    u = known_inputs(model, inputs, int(steps) + 1)
     out = np.empty((E, steps + 1, D))
-    model.kernels.rk4_ensemble(end_x, end_params, reads, float(dt), int(steps), out)
+    model.kernels.rk4_ensemble(end_x, end_params, u, reads, float(dt), int(steps), out)
     mean_x = end_x.mean(axis=0) if mean_x is None else np.ascontiguousarray(mean_x, dtype=np.float64)
     mean_params = end_params.mean(axis=0) if mean_params is None else np.ascontiguousarray(mean_params, float)
     from_mean = np.empty((steps + 1, D))
-    model.kernels.rk4_trajectory(mean_x, mean_params, reads, float(dt), int(steps), from_mean)
+    model.kernels.rk4_trajectory(mean_x, mean_params, u, reads, float(dt), int(steps), from_mean)
     return Forecast(ensemble=out, moments=Moments.of_samples(out.reshape(E, -1)), from_mean=from_mean)

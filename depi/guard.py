@@ -90,6 +90,37 @@ def config_files_problem(paths) -> str | None:
             "experiment (results/paper) and mix with it; add 'experiment: <name>' to it")  # fmt: skip
 
 
+#: Mappings keyed by a model's own names: a --configfile that sets one replaces config.yaml's
+#: (not merged into it key by key, as Snakemake merges config files).
+MODEL_MAPPINGS = (("model", "bounds"), ("twin", "params"), ("twin", "inputs"))
+
+
+def replace_model_mappings(config: dict, paths) -> None:
+    """In the merged ``config``, each of :data:`MODEL_MAPPINGS` as the last of ``paths``
+    that sets it gave it (dropped, back to its default, where a file names a model but not
+    the mapping); and a model ``file`` given there drops the inherited ``name`` (and a
+    ``name`` given there an inherited ``file``)."""
+    for p in paths or []:
+        data = yaml.safe_load(Path(p).read_text()) or {}
+        if not isinstance(data, dict):
+            continue
+        model = data.get("model")
+        other_model = isinstance(model, dict) and ("file" in model or "name" in model)
+        for section, key in MODEL_MAPPINGS:
+            given = data.get(section)
+            if not isinstance(config.get(section), dict):
+                continue
+            if isinstance(given, dict) and key in given:
+                config[section][key] = given[key]
+            elif other_model:  # another model: config.yaml's names are not its names
+                config[section].pop(key, None)
+        if isinstance(model, dict) and isinstance(config.get("model"), dict):
+            if "file" in model and "name" not in model:
+                config["model"].pop("name", None)
+            if "name" in model and "file" not in model:
+                config["model"].pop("file", None)
+
+
 def inherited_sections(paths, base: dict) -> list[str]:
     """The top-level sections of the main config that none of ``paths`` sets (they are
     taken from the main config)."""

@@ -48,7 +48,8 @@ def component_figure(moments: dict, twin, a: int):
     t = moments["time"]
     t_end = t[int(moments.get("observed_until", int(moments["assimilation_steps"]) - 1))]
     mask = twin.obs.mask[:, a]
-    plot_estimate(left, t, moments["mean"][:, a], moments["rms"][:, a], twin.truth[: len(t), a],
+    truth = None if twin.truth is None else twin.truth[: len(t), a]
+    plot_estimate(left, t, moments["mean"][:, a], moments["rms"][:, a], truth,
                   twin.obs.t[mask], twin.obs.y[mask, a], t_end, label=f"x_{a}")  # fmt: skip
     plot_shape(right, t, moments["skewness"][:, a], moments["kurtosis"][:, a], t_end)
     observed = "observed" if mask.any() else "unobserved"

@@ -1,7 +1,9 @@
 """Observations and the estimation problem they define with a model: the action A0.
 
-A0(X, p) = measurement term over observed (n, l) + (Rf/2) sum_n |g(x(n), x(n+1), p)|^2,
-with parameters uniform within bounds (a constant inside, impossible outside).
+A0(X, p) = measurement term over observed (n, l) at weight Rm_l
+         + sum_n sum_b (Rf_b / 2) g_b(x(n), x(n+1), p)^2,
+with known inputs u(t_n) entering g, and parameters uniform within bounds (a constant
+inside, impossible outside). Scalar weights mean the same weight for every component.
 """
 
 from __future__ import annotations
@@ -138,22 +140,27 @@ class Problem:
     ----------
     model : Model
     obs : Observations
-    Rm, Rf : float
+    Rm, Rf : float or sequence of D floats
         Measurement and model-error weights (> 0), keyword only (no defaults: the
-        paper's are in :class:`depi.config.ActionConfig`).
+        paper's are in :class:`depi.config.ActionConfig`): one for every component, or
+        one per state component (Rm_l is read for observed components only, the paper's
+        R_m(l); Rf_b weighs g_b, the paper's R_f(a)).
     measurement : {"gaussian", "lorentzian"}
         Keyword only.
     bounds : sequence of (low, high), optional
         Support of each parameter's uniform prior; the model's defaults if omitted.
+    inputs : (m+1, U) array, optional
+        The model's known inputs u at the grid times (required if the model has inputs).
     """
 
     model: Model
     obs: Observations
     _: KW_ONLY
-    Rm: float
-    Rf: float
+    Rm: float | tuple[float, ...]
+    Rf: float | tuple[float, ...]
     measurement: str
     bounds: tuple[tuple[float, float], ...] | None = None
+    inputs: np.ndarray | None = None
 
     def __post_init__(self):
         if not isinstance(self.model, Model):
@@ -161,8 +168,9 @@ class Problem:
         if not isinstance(self.obs, Observations):
             raise ValueError(f"obs: must be depi.problem.Observations, got {type(self.obs).__name__}")
         self.model.check_D(self.obs.D)
-        object.__setattr__(self, "Rm", _finite_positive("Rm", self.Rm))
-        object.__setattr__(self, "Rf", _finite_positive("Rf", self.Rf))
+        object.__setattr__(self, "Rm", weights("Rm", self.Rm, self.obs.D))
+        object.__setattr__(self, "Rf", weights("Rf", self.Rf, self.obs.D))
+        object.__setattr__(self, "inputs", known_inputs(self.model, self.inputs, self.obs.m + 1))
         if not isinstance(self.measurement, str) or self.measurement not in MEASUREMENTS:
             raise ValueError(f"measurement: must be one of {sorted(MEASUREMENTS)}, got {self.measurement!r}")
         given = self.model.param_bounds if self.bounds is None else self.bounds
@@ -237,8 +245,20 @@ class Problem:
     @cached_property
     def target(self) -> Target:
         """The arrays A0 reads, packed once for the kernels (:class:`depi.kernels.common.Target`)."""
+        scalar = isinstance(self.Rf, float)
         return Target(self.y0, self.obs.mask, self.observed, self.reads, self.touch, self.ntouch, self.lo, self.hi,
-                      float(self.Rm), float(self.Rf), 0.5 * self.dt, int(self.kind))  # fmt: skip
+                      self.Rm_array, self.Rf if scalar else 1.0, np.ones(self.D) if scalar else self.Rf_array,
+                      self.inputs, 0.5 * self.dt, int(self.kind))  # fmt: skip
+
+    @cached_property
+    def Rm_array(self) -> np.ndarray:
+        """``(D,)`` measurement weight of each component."""
+        return np.broadcast_to(np.asarray(self.Rm, dtype=np.float64), (self.D,)).copy()
+
+    @cached_property
+    def Rf_array(self) -> np.ndarray:
+        """``(D,)`` model-error weight of each component."""
+        return np.broadcast_to(np.asarray(self.Rf, dtype=np.float64), (self.D,)).copy()
 
     # Checks ---------------------------------------------------------------------------
     def check_path(self, path, name: str = "path") -> np.ndarray:
@@ -276,9 +296,45 @@ class Problem:
         path, params = self.check_path(path), self.check_params(params)
         gpath = np.empty_like(path)
         gparams = np.empty(self.K)
-        target = self.target._replace(Rf=beta * self.Rf)
+        target = self.target._replace(Rf=beta * self.target.Rf)
         a0 = self.model.kernels.action_gradient(path, params, target, gpath, gparams)
         return a0, gpath, gparams
+
+
+def weights(name: str, value, D: int) -> float | tuple[float, ...]:
+    """A weight (> 0, finite): one number, or one per component (a sequence of D)."""
+    if is_number(value):
+        return _finite_positive(name, value)
+    if isinstance(value, (str, bytes, dict)) or not hasattr(value, "__len__"):
+        raise ValueError(f"{name}: must be a positive number or a list of {D} (one per component), got {value!r}")
+    values = list(np.asarray(value, dtype=object).reshape(-1)) if isinstance(value, np.ndarray) else list(value)
+    if len(values) != D:
+        raise ValueError(f"{name}: has {len(values)} values, need one per component (D = {D}): {value!r}")
+    return tuple(_finite_positive(f"{name}[{i}]", v) for i, v in enumerate(values))
+
+
+def known_inputs(model: Model, inputs, rows: int) -> np.ndarray:
+    """The model's known inputs as ``(rows, U)`` float64, checked finite."""
+    U = model.U
+    if inputs is None:
+        if U:
+            raise ValueError(f"inputs: {model.name} needs its known inputs {', '.join(model.input_names)} "
+                             f"at the {rows} grid times")  # fmt: skip
+        return np.zeros((rows, 0))
+    u = np.asarray(inputs)
+    if u.dtype.kind not in "iuf":
+        raise ValueError(f"inputs: must be real numbers, got an array of dtype {u.dtype}")
+    u = np.ascontiguousarray(u, dtype=np.float64)
+    if u.ndim == 1 and U == 1:
+        u = u[:, None]
+    if u.shape != (rows, U):
+        raise ValueError(f"inputs: {model.name} needs shape ({rows}, {U}) (times, inputs "
+                         f"{', '.join(model.input_names) or 'none'}), got {u.shape}")  # fmt: skip
+    bad = ~np.isfinite(u)
+    if bad.any():
+        n, j = np.argwhere(bad)[0]
+        raise ValueError(f"inputs: {model.input_names[j]} at n = {n} is {u[n, j]} (known inputs must be finite)")
+    return u
 
 
 def random_start(problem: Problem, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:

@@ -18,6 +18,7 @@ import inspect
 import json
 import math
 import types
+from pathlib import Path
 
 import numpy as np
 
@@ -57,6 +58,18 @@ def array_digest(*arrays, **scalars) -> str:
         h.update(a.tobytes())
     h.update(json.dumps(canonical(scalars), sort_keys=True).encode())
     return h.hexdigest()
+
+
+def file_digest(path) -> str:
+    """SHA-256 of a file's bytes (a user's data file: an edited file is other data)."""
+    p = Path(path)
+    if p.is_dir():  # a zarr store: every file, in path order
+        h = hashlib.sha256()
+        for f in sorted(q for q in p.rglob("*") if q.is_file()):
+            h.update(str(f.relative_to(p)).encode())
+            h.update(f.read_bytes())
+        return h.hexdigest()
+    return hashlib.sha256(p.read_bytes()).hexdigest()
 
 
 def source_digest(module: types.ModuleType | None) -> str | None:

@@ -33,6 +33,9 @@ log = logging.getLogger("depi")
 
 
 def _errors(mean, rms, truth, observed) -> dict:
+    """Errors against the truth (a twin); none without one (observations from a file)."""
+    if truth is None:
+        return {}
     err = mean - truth
     return {
         "rmse_observed": float(np.sqrt(np.mean(err[:, observed] ** 2))) if observed.any() else None,
@@ -42,13 +45,18 @@ def _errors(mean, rms, truth, observed) -> dict:
     }
 
 
+def _truth(data: TwinData, start: int, stop: int):
+    return None if data.truth is None else data.truth[start:stop]
+
+
 def _param_stats(problem: Problem, mom: Moments, twin: TwinData) -> dict:
     s = (problem.m + 1) * problem.D
     out = {}
     for k, name in enumerate(problem.model.param_names):
         out[f"{name}_mean"] = float(mom.mean[s + k])
         out[f"{name}_sd"] = float(mom.rms[s + k])
-        out[f"{name}_true"] = float(twin.params[k])
+        if twin.params is not None:
+            out[f"{name}_true"] = float(twin.params[k])
     return out
 
 
@@ -64,7 +72,7 @@ def chain_summary(cfg: ExperimentConfig, twin_path: Path, checkpoints: list[Path
     burnin_seconds = sum(i["seconds"] + i.get("seed_seconds", 0.0) for i in infos if i["step"] == "anneal")
     summary = {
         **_param_stats(problem, mom, data),
-        **_errors(mom.mean[: m1 * D].reshape(m1, D), mom.rms[: m1 * D].reshape(m1, D), data.truth[:m1],
+        **_errors(mom.mean[: m1 * D].reshape(m1, D), mom.rms[: m1 * D].reshape(m1, D), _truth(data, 0, m1),
                   problem.observed),  # fmt: skip
         "final_action": float(trace.action[-1]) if trace.action.size else None,
         "mean_action_last_chunk": float(trace.action.mean()) if trace.action.size else None,
@@ -101,16 +109,16 @@ def forecast(cfg: ExperimentConfig, twin_path: Path, posterior: Path, checkpoint
     """RK4 forecast over the prediction window from every stored end state, and from the mean."""
     data, fp = load_data(cfg, twin_path)
     problem = make_problem(cfg, data)
-    steps = data.truth.shape[0] - (problem.m + 1)
+    steps = data.m_pred
     if steps < 1:
-        raise ValueError("twin.m_pred: no prediction window to forecast (m_pred = 0)")
+        raise ValueError("m_pred: no prediction window to forecast (m_pred = 0)")
     mom = storage.load_accumulators(posterior, expect=fp)
     s = (problem.m + 1) * problem.D
     traces = [storage.load_checkpoint(p, expect=fp)[1] for p in checkpoints]
     end_x = np.concatenate([t.end_x for t in traces])
     end_p = np.concatenate([t.end_params for t in traces])
     fc = run_forecast(problem.model, end_x, end_p, problem.dt, steps, mean_x=mom.mean[s - problem.D: s],
-                      mean_params=mom.mean[s:])  # fmt: skip
+                      mean_params=mom.mean[s:], inputs=data.inputs[problem.m:])  # fmt: skip
     storage.save_forecast(out, fc, data.t[problem.m:], fingerprint=fp)
     log.info("forecast: %d members x %d steps -> %s", end_x.shape[0], steps, out)
 
@@ -207,12 +215,14 @@ def summarize(cfg: ExperimentConfig, twin_path: Path, posterior: Path, forecast_
         fc = storage.load_forecast(forecast_path, expect=fp)
         fields = {k: np.concatenate([v, fc[k][1:]]) for k, v in fields.items()}
         from_mean = fc["from_mean"][1:]
-        truth = data.truth[m1:]
-        summary_fc = {
-            "forecast_rmse_ensemble": float(np.sqrt(np.mean((fc["mean"][1:] - truth) ** 2))),
-            "forecast_rmse_from_mean": float(np.sqrt(np.mean((from_mean - truth) ** 2))),
-            "forecast_rms_growth": float(fc["rms"][-1].mean() / fc["rms"][0].mean()),
-        }
+        summary_fc = {"forecast_rms_growth": float(fc["rms"][-1].mean() / fc["rms"][0].mean())}
+        if data.truth is not None:
+            truth = data.truth[m1:]
+            summary_fc = {
+                "forecast_rmse_ensemble": float(np.sqrt(np.mean((fc["mean"][1:] - truth) ** 2))),
+                "forecast_rmse_from_mean": float(np.sqrt(np.mean((from_mean - truth) ** 2))),
+                **summary_fc,
+            }
     params = {n: (float(mom.mean[m1 * D + k]), float(mom.rms[m1 * D + k]))
               for k, n in enumerate(problem.model.param_names)}  # fmt: skip
     # The last time with data: m, unless the sampled window runs past the data (Figure 4).
@@ -226,14 +236,14 @@ def summarize(cfg: ExperimentConfig, twin_path: Path, posterior: Path, forecast_
     window = slice(0, last + 1)
     summary = {
         "experiment": cfg.experiment,
-        "twin_seed": cfg.twin.seed,
+        "twin_seed": cfg.twin.seed if cfg.data.observations is None else None,
         "kernel": cfg.sampler.kernel,
         "burnin": cfg.sampler.burnin,
         **_param_stats(problem, mom, data),
-        **_errors(fields["mean"][window], fields["rms"][window], data.truth[window], problem.observed),
+        **_errors(fields["mean"][window], fields["rms"][window], _truth(data, 0, last + 1), problem.observed),
         **summary_fc,
     }
-    if last < problem.m:  # sampled beyond the data: the path integral's own prediction
+    if last < problem.m and data.truth is not None:  # sampled beyond the data: the path integral's prediction
         err = fields["mean"][last + 1 : m1] - data.truth[last + 1 : m1]
         summary["prediction_rmse_path_integral"] = float(np.sqrt(np.mean(err**2)))
         summary["prediction_rms_growth"] = float(fields["rms"][m1 - 1].mean() / fields["rms"][last].mean())

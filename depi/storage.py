@@ -23,8 +23,11 @@ loaders given ``expect`` refuse a store written under another one.
 Kinds
 -----
 ``twin``
-    ``truth (time_all, component)``, ``y (time, component)``, ``mask (time, component)``,
-    ``true_params (parameter,)``; attrs ``dt``, ``t0``, ``model``, ``param_names``.
+    The experiment's data (a twin, or observations read from a file): ``y (time,
+    component)``, ``mask (time, component)``; ``inputs (time_all, input)`` if the model
+    has known inputs; ``truth (time_all, component)`` and ``true_params (parameter,)``
+    for a twin only; attrs ``dt``, ``t0``, ``steps`` (m + m_pred), ``has_truth``,
+    ``model``, ``param_names``, ``input_names``, ``source`` (``twin`` or the data file).
 ``observations``
     ``y``, ``mask``; attrs ``dt``, ``t0`` (real data given instead of a twin).
 ``accumulators``, ``forecast``, ``moments``
@@ -70,6 +73,8 @@ LAYOUT_CHANGES = {
        "verified on every read",
     3: "each kernel's own state in its checkpoint group kernel/<name> (was: step_path, hmc_step, precond_band, "
        "... beside the path)",
+    4: "the data store holds the known inputs and may hold no truth (observations from a file); attrs steps, "
+       "has_truth, input_names, source",
 }
 LAYOUT_VERSION = max(LAYOUT_CHANGES)
 
@@ -420,27 +425,41 @@ def write_array(group: zarr.Group, name: str, data, dims: tuple[str, ...]) -> No
 
 # Twin data and observations --------------------------------------------------------------
 def save_twin(path, twin: TwinData, model_name: str, param_names, started: float | None = None,
-              fingerprint: dict | None = None) -> None:  # fmt: skip
-    """``started``: the experiment's start (Unix time), for its wall time. Records
-    ``data_digest``, the digest of the observations (:func:`data_digest`)."""
-    attrs = {"dt": twin.obs.dt, "t0": twin.obs.t0, "model": model_name, "param_names": list(param_names),
-             "started": started, "data_digest": data_digest(twin.obs)}  # fmt: skip
+              fingerprint: dict | None = None, input_names=(), source: str = "twin") -> None:  # fmt: skip
+    """The experiment's data (see Kinds). ``started``: the experiment's start (Unix time),
+    for its wall time. Records ``data_digest``, the digest of what the posterior depends
+    on in the data (:func:`data_digest`)."""
+    has_truth = twin.truth is not None
+    attrs = {"dt": twin.obs.dt, "t0": twin.obs.t0, "steps": twin.steps, "has_truth": has_truth,
+             "model": model_name, "param_names": list(param_names), "input_names": list(input_names),
+             "source": str(source), "started": started, "data_digest": data_digest(twin.obs, twin.inputs)}  # fmt: skip
     with atomic_group(path, "twin", attrs, fingerprint) as g:
-        write_array(g, "truth", twin.truth, ("time_all", "component"))
+        if has_truth:
+            write_array(g, "truth", twin.truth, ("time_all", "component"))
+            write_array(g, "true_params", twin.params, ("parameter",))
         write_array(g, "y", twin.obs.y, ("time", "component"))
         write_array(g, "mask", twin.obs.mask, ("time", "component"))
-        write_array(g, "true_params", twin.params, ("parameter",))
+        if twin.inputs.shape[1]:
+            write_array(g, "inputs", twin.inputs, ("time_all", "input"))
 
 
-def data_digest(obs: Observations) -> str:
-    """What the sampled posterior depends on in the data: values, mask and time grid."""
-    return provenance.array_digest(obs.y, obs.mask, dt=float(obs.dt), t0=float(obs.t0))
+def data_digest(obs: Observations, inputs: np.ndarray | None = None) -> str:
+    """What the sampled posterior depends on in the data: values, mask and time grid, and
+    the known inputs over the window (if the model has any)."""
+    if inputs is None or inputs.shape[1] == 0:
+        return provenance.array_digest(obs.y, obs.mask, dt=float(obs.dt), t0=float(obs.t0))
+    return provenance.array_digest(obs.y, obs.mask, inputs[: obs.m + 1], dt=float(obs.dt), t0=float(obs.t0))
 
 
 def load_twin(path, expect: dict | None = None) -> TwinData:
     g = open_complete(path, "twin", expect)
-    obs = Observations(y=read(g, "y", path), mask=read(g, "mask", path), dt=g.attrs["dt"], t0=g.attrs["t0"])
-    return TwinData(truth=read(g, "truth", path), params=read(g, "true_params", path), obs=obs)
+    attrs = g.attrs
+    obs = Observations(y=read(g, "y", path), mask=read(g, "mask", path), dt=attrs["dt"], t0=attrs["t0"])
+    steps = int(attrs["steps"])
+    inputs = read(g, "inputs", path) if attrs["input_names"] else np.zeros((steps + 1, 0))
+    if attrs["has_truth"]:
+        return TwinData(truth=read(g, "truth", path), params=read(g, "true_params", path), obs=obs, inputs=inputs)
+    return TwinData(truth=None, params=None, obs=obs, inputs=inputs)
 
 
 def load_twin_attrs(path, expect: dict | None = None) -> dict:

@@ -1,11 +1,13 @@
 """Twin experiments: a known truth from the model itself, and noisy observations of it.
 
 The truth is integrated with 4th-order Runge-Kutta at step dt, after ``spinup_steps``
-steps from a random state so it starts on the attractor, over the assimilation window
-(n = 0..m) and an optional prediction window (m_pred more steps). Observations are the
-truth plus independent N(0, sigma^2) noise, on chosen components, at every
-``obs_stride``-th time n of the assimilation window (the paper: components
-0,3,5,8,10,13,15,18 at even n). Everything is drawn from one seed.
+steps from a random state (or from a given ``x0``) so it starts on the attractor, over
+the assimilation window (n = 0..m) and an optional prediction window (m_pred more
+steps). A model's known inputs come from seeded generators (:mod:`depi.inputs`) on the
+grid t_n = n dt, n = -spinup_steps .. m + m_pred (RK4 interpolates them linearly at its
+half steps). Observations are the truth plus independent N(0, sigma^2) noise, on chosen
+components, at every ``obs_stride``-th time n of the assimilation window (the paper:
+components 0,3,5,8,10,13,15,18 at even n). Everything is drawn from one seed.
 """
 
 from __future__ import annotations
@@ -15,25 +17,44 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from depi import inputs as input_series
 from depi.models.base import Model
-from depi.problem import Observations, _finite_positive, finite_number, integer, is_integral
+from depi.problem import Observations, _finite_positive, finite_number, integer, is_integral, known_inputs
 
 
 @dataclass(frozen=True, eq=False)
 class TwinData:
-    """truth : (m + m_pred + 1, D) on t = dt * n; obs over n = 0..m; the true params."""
+    """The data of an experiment: observations over n = 0..m and the known inputs over
+    n = 0..m + m_pred; for a twin also the truth over n = 0..m + m_pred and the true
+    parameters (``None`` for observations from a file: nothing is known beyond them).
 
-    truth: np.ndarray
-    params: np.ndarray
+    truth : (m + m_pred + 1, D) or None, on t = t0 + dt * n;  params : (K,) or None;
+    obs : the observations;  inputs : (m + m_pred + 1, U).
+    """
+
+    truth: np.ndarray | None
+    params: np.ndarray | None
     obs: Observations
+    inputs: np.ndarray
+
+    @property
+    def steps(self) -> int:
+        """m + m_pred: the last grid index with inputs (and truth)."""
+        return self.inputs.shape[0] - 1
+
+    @property
+    def m_pred(self) -> int:
+        return self.steps - self.obs.m
 
     @property
     def t(self) -> np.ndarray:
-        return self.obs.t0 + self.obs.dt * np.arange(self.truth.shape[0])
+        """``(m + m_pred + 1,)`` grid times."""
+        return self.obs.t0 + self.obs.dt * np.arange(self.steps + 1)
 
 
-def integrate(model: Model, x0, params, dt: float, steps: int) -> np.ndarray:
-    """RK4 trajectory ``(steps+1, D)`` from ``x0 : (D,)``."""
+def integrate(model: Model, x0, params, dt: float, steps: int, inputs=None) -> np.ndarray:
+    """RK4 trajectory ``(steps+1, D)`` from ``x0 : (D,)``, with the known inputs
+    ``inputs : (steps+1, U)`` at the grid times (required if the model has inputs)."""
     x0 = np.ascontiguousarray(x0, dtype=np.float64)
     params = np.ascontiguousarray(params, dtype=np.float64)
     if params.shape != (model.K,):
@@ -42,9 +63,28 @@ def integrate(model: Model, x0, params, dt: float, steps: int) -> np.ndarray:
         raise ValueError(f"x0: must have shape (D,), got {x0.shape}")
     finite_number("dt", dt)
     steps = integer("steps", steps, 0)
+    u = known_inputs(model, inputs, steps + 1)
     out = np.empty((steps + 1, x0.shape[0]))
-    model.kernels.rk4_trajectory(x0, params, model.read_table(x0.shape[0]), float(dt), int(steps), out)
+    model.kernels.rk4_trajectory(x0, params, u, model.read_table(x0.shape[0]), float(dt), int(steps), out)
     return out
+
+
+def twin_inputs(model: Model, specs: dict | None, t: np.ndarray) -> np.ndarray:
+    """``(len(t), U)``: each of the model's inputs from its generator in ``specs``."""
+    specs = {} if specs is None else specs
+    if not isinstance(specs, dict):
+        raise ValueError(f"inputs: must map the model's input names to generators, got {specs!r}")
+    for name in specs:
+        if name not in model.input_names:
+            raise ValueError(f"inputs.{name}: {model.name} has no such input (inputs: "
+                             f"{', '.join(model.input_names) or 'none'})")  # fmt: skip
+    for name in model.input_names:
+        if name not in specs:
+            raise ValueError(f"inputs.{name}: missing ({model.name} needs a generator for its known input {name})")
+    u = np.empty((len(t), model.U))
+    for j, name in enumerate(model.input_names):
+        u[:, j] = input_series.generate(specs[name], t, name)
+    return u
 
 
 def make_twin(
@@ -61,6 +101,8 @@ def make_twin(
     obs_stride: int,
     seed: int,
     obs_until: int | None,
+    x0: Sequence[float] | None,
+    inputs: dict | None,
 ) -> TwinData:
     """Generate a truth and its noisy observations.
 
@@ -69,6 +111,8 @@ def make_twin(
     them). ``obs_until`` (None: m): the last n with observations, for sampling a window
     that extends past the data (the paper's Figure 4). The noise is drawn for every point
     of the truth, so two twins with one seed and one total length share their data.
+    ``x0`` (None: a N(0, 1) draw) is the state the spin-up starts from; ``inputs`` maps
+    each of the model's input names to its generator (:func:`depi.inputs.generate`).
     """
     model.check_D(D)
     D = int(D)
@@ -97,14 +141,20 @@ def make_twin(
             raise ValueError(f"obs_until: must be an integer in [0, m = {m}], got {obs_until!r}")
         obs_until = int(obs_until)
 
+    start = np.asarray(x0, dtype=float).reshape(-1) if x0 is not None else None
+    if start is not None and (start.shape != (D,) or not np.isfinite(start).all()):
+        raise ValueError(f"x0: need {D} finite numbers (one per component), got {list(x0)!r}")
+    u = twin_inputs(model, inputs, dt * np.arange(-spinup_steps, m + m_pred + 1))
+
     rng = np.random.default_rng(seed)
-    x0 = rng.normal(0.0, 1.0, size=D)
-    spun = integrate(model, x0, params, dt, spinup_steps)[-1]
-    truth = integrate(model, spun, params, dt, m + m_pred)
+    draw = rng.normal(0.0, 1.0, size=D)  # drawn even when x0 is given: the noise stays the same
+    spun = integrate(model, draw if start is None else start, params, dt, spinup_steps, u[: spinup_steps + 1])[-1]
+    truth = integrate(model, spun, params, dt, m + m_pred, u[spinup_steps:])
     if not np.isfinite(truth).all():
         raise ValueError("params: the model diverged while generating the truth")
     obs_until = m if obs_until is None else obs_until
     mask = np.zeros((m + 1, D), dtype=bool)
     mask[: obs_until + 1 : obs_stride, observed] = True
     y = (truth + sigma * rng.standard_normal(truth.shape))[: m + 1]
-    return TwinData(truth=truth, params=params, obs=Observations(y=np.where(mask, y, np.nan), mask=mask, dt=dt))
+    return TwinData(truth=truth, params=params, obs=Observations(y=np.where(mask, y, np.nan), mask=mask, dt=dt),
+                    inputs=u[spinup_steps:])  # fmt: skip

@@ -10,7 +10,8 @@ from depi.config import TwinConfig  # noqa: E402
 from depi.models import get_model  # noqa: E402
 from depi.problem import Observations, Problem  # noqa: E402
 
-TWIN_SETTINGS = ("dt", "m", "m_pred", "spinup_steps", "sigma", "observed", "obs_stride", "seed", "obs_until")
+TWIN_SETTINGS = ("dt", "m", "m_pred", "spinup_steps", "sigma", "observed", "obs_stride", "seed", "obs_until", "x0",
+                 "inputs")
 
 
 def twin_settings(**overrides) -> dict:

@@ -27,13 +27,15 @@ def g_all(F, path, p, dt):
 
 
 def action(F, path, p, y, mask, Rm, Rf, dt, measurement="gaussian", beta=1.0):
-    """A0 = measurement term over mask + (beta Rf / 2) sum |g|^2."""
+    """A0 = measurement term over mask + (beta / 2) sum_n sum_b Rf_b g_b(n)^2; Rm and Rf
+    are numbers or (D,) per-component weights."""
     r = (y - path)[mask]
+    rm = np.broadcast_to(np.asarray(Rm, float), path.shape)[mask]
     if measurement == "gaussian":
-        meas = 0.5 * Rm * np.sum(r**2)
+        meas = 0.5 * np.sum(rm * r**2)
     else:
-        meas = 4.0 * np.sum(np.log(1.0 + 0.5 * Rm * r**2))
-    return meas + 0.5 * beta * Rf * np.sum(g_all(F, path, p, dt) ** 2)
+        meas = 4.0 * np.sum(np.log(1.0 + 0.5 * rm * r**2))
+    return meas + 0.5 * beta * np.sum(np.asarray(Rf, float) * g_all(F, path, p, dt) ** 2)
 
 
 def beta_at(s, beta0, anneal):
@@ -56,7 +58,7 @@ def replay_sweeps(F, problem, settings, state, n_sweeps):
     recorded = []
 
     def A(x, p, beta):
-        return action(F, x, p, y, mask, problem.Rm, problem.Rf, problem.dt, problem.measurement, beta)
+        return action(F, x, p, y, mask, problem.Rm_array, problem.Rf_array, problem.dt, problem.measurement, beta)
 
     for s in range(state.sweep, state.sweep + n_sweeps):
         beta = beta_at(s, settings.beta0, settings.anneal_sweeps)
@@ -102,8 +104,8 @@ def gaussian_posterior(problem, beta=1.0):
 
     def residual(z):
         path, p = z[: m1 * D].reshape(m1, D), z[m1 * D :]
-        meas = np.sqrt(problem.Rm) * (path - y)[mask]
-        model = np.sqrt(beta * problem.Rf) * g_all(F, path, p, problem.dt).ravel()
+        meas = np.sqrt(np.broadcast_to(problem.Rm_array, path.shape)[mask]) * (path - y)[mask]
+        model = (np.sqrt(beta * problem.Rf_array) * g_all(F, path, p, problem.dt)).ravel()
         return np.concatenate([meas, model])
 
     size = m1 * D + K

@@ -20,23 +20,32 @@ from depi.problem import Observations, Problem
     seed=st.integers(0, 2**32 - 1),
     measurement=st.sampled_from(["gaussian", "lorentzian"]),
     beta=st.floats(0.01, 1.0),
+    weighted=st.booleans(),
 )
-def test_action_matches_reference(model, D, m, seed, measurement, beta):
-    problem = random_problem(model, D, m, seed, measurement)
+def test_action_matches_reference(model, D, m, seed, measurement, beta, weighted):
+    weights = per_component_weights(D, seed) if weighted else {}
+    problem = random_problem(model, D, m, seed, measurement, **weights)
     rng = np.random.default_rng(seed + 1)
     path = rng.normal(0, 2, size=(m + 1, D))
     params = rng.uniform(problem.lo, problem.hi)
     F = naive.VECTOR_FIELDS[model]
     y = np.where(problem.obs.mask, problem.obs.y, 0.0)
-    expected = naive.action(F, path, params, y, problem.obs.mask, problem.Rm, problem.Rf, problem.dt,
+    expected = naive.action(F, path, params, y, problem.obs.mask, problem.Rm_array, problem.Rf_array, problem.dt,
                             measurement, beta)  # fmt: skip
     assert problem.action(path, params, beta) == pytest.approx(expected, rel=1e-12)
 
 
+def per_component_weights(D, seed):
+    """Unequal Rm and Rf, one per component (spanning two decades)."""
+    rng = np.random.default_rng(seed + 7)
+    return {"Rm": tuple(10 ** rng.uniform(-1, 1, D)), "Rf": tuple(10 ** rng.uniform(0, 2, D))}
+
+
+@pytest.mark.parametrize("weighted", [False, True], ids=["scalar", "per-component"])
 @pytest.mark.parametrize("model", ["lorenz96", "linear"])
 @pytest.mark.parametrize("measurement", ["gaussian", "lorentzian"])
-def test_gradient_matches_finite_differences(model, measurement):
-    problem = random_problem(model, 6, 5, 3, measurement)
+def test_gradient_matches_finite_differences(model, measurement, weighted):
+    problem = random_problem(model, 6, 5, 3, measurement, **(per_component_weights(6, 3) if weighted else {}))
     rng = np.random.default_rng(4)
     path = rng.normal(0, 2, size=(6, 6))
     params = rng.uniform(problem.lo, problem.hi) * 0.5

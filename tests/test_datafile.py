@@ -442,3 +442,16 @@ def test_write_zarr_does_not_overwrite_other_directories(tmp_path):
     with pytest.raises(ValueError, match=r"mine\.zarr: exists and is not a zarr store"):
         write_zarr(tmp_path / "mine.zarr", t, y, mask, u, component_names=HH, input_names=("I_inj",))
     assert (tmp_path / "mine.zarr" / "notes.txt").read_text() == "keep"
+
+
+def test_grid_step_is_the_decimal_the_grid_was_written_from(tmp_path):
+    """0.05 * n read back gives dt == 0.05 exactly (so a twin written to a file samples
+    bit-identically); a step with no short decimal within the tolerance is estimated."""
+    t = 0.05 * np.arange(121)
+    y = np.ones((121, 1))
+    write_csv(tmp_path / "a.csv", t, y, y > 0, np.zeros((121, 0)), component_names=("x0",))
+    assert read_observations(tmp_path / "a.csv", component_names=("x0",)).dt == 0.05
+    t2 = 1e6 + np.pi * 1e-3 * np.arange(11)  # no short decimal: a rounding of the estimate at most
+    write_csv(tmp_path / "b.csv", t2, y[:11], y[:11] > 0, np.zeros((11, 0)), component_names=("x0",))
+    estimate = (t2[-1] - t2[0]) / 10
+    assert abs(read_observations(tmp_path / "b.csv", component_names=("x0",)).dt - estimate) <= 1e-12 * estimate

@@ -24,7 +24,12 @@ KERNELS = {
 }
 
 
-@pytest.fixture(scope="module", params=sorted(KERNELS))
+# The action's weights: one number, or one per component (the paper's R_m(l), R_f(a)),
+# deliberately unequal.
+WEIGHTS = {"equal": (4.0, 4.0), "per-component": ((4.0, 1.0, 9.0, 2.5), (4.0, 16.0, 1.0, 8.0))}
+
+
+@pytest.fixture(scope="module", params=[(k, w) for k in sorted(KERNELS) for w in WEIGHTS], ids="-".join)
 def run(request):
     D, m = 4, 10
     rng = np.random.default_rng(11)
@@ -34,9 +39,11 @@ def run(request):
     # > 1e3, that single-site moves need far longer runs than a test can afford.)
     mask[::2, :] = True
     y = rng.normal(1.0, 1.0, size=(m + 1, D))
-    problem = Problem(get_model("linear"), Observations(np.where(mask, y, np.nan), mask, 0.3), Rm=4.0, Rf=4.0,
+    kernel, weights = request.param
+    Rm, Rf = WEIGHTS[weights]
+    problem = Problem(get_model("linear"), Observations(np.where(mask, y, np.nan), mask, 0.3), Rm=Rm, Rf=Rf,
                       measurement="gaussian")
-    settings, record = KERNELS[request.param]
+    settings, record = KERNELS[kernel]
     cfg = SamplerSettings(**settings)
     seeds = np.random.SeedSequence(5).spawn(CHAINS)
     states, draws = [], []

@@ -193,6 +193,42 @@ def test_prediction_and_lorentzian_experiments(test_run):
     assert lor.attrs["fingerprint"]["action"]["measurement"] == "lorentzian"
 
 
+def test_twin_written_to_csv_and_read_back_gives_identical_moments(test_run, tmp_path):
+    """config/test.yaml's twin observations written to CSV and sampled as a user's data
+    file: every moment and the forecast bit for bit the same as the twin run's."""
+    from depi import datafile
+
+    twin_root, file_dir = test_run[0], tmp_path / "file"
+    data = zarr.open_group(str(twin_root / "twin.zarr"), mode="r")
+    y, mask = data["y"][...], data["mask"][...]
+    steps = int(data.attrs["steps"])
+    t = data.attrs["dt"] * np.arange(steps + 1)
+    full_y = np.full((steps + 1, y.shape[1]), np.nan)
+    full_y[: y.shape[0]] = y
+    full_mask = np.zeros_like(full_y, dtype=bool)
+    full_mask[: y.shape[0]] = mask
+    csv = tmp_path / "observed.csv"
+    names = tuple(f"x{a}" for a in range(y.shape[1]))
+    datafile.write_csv(csv, t, full_y, full_mask, np.zeros((steps + 1, 0)), component_names=names)
+    overlay = yaml.safe_load((ROOT / "config/test.yaml").read_text())
+    overlay["data"] = {"observations": str(csv), "m_pred": steps - (y.shape[0] - 1)}
+    (tmp_path / "from-file.yaml").write_text(yaml.safe_dump(overlay))
+    snakemake(file_dir, "--cores", "2", "--configfile", str(tmp_path / "from-file.yaml"))
+    for store in ("moments.zarr", "forecast.zarr", "posterior.zarr"):
+        a = zarr.open_group(str(twin_root / store), mode="r")
+        b = zarr.open_group(str(file_dir / "results/test" / store), mode="r")
+        names = sorted(a.array_keys())
+        assert names == sorted(b.array_keys()) and names, store
+        for name in names:
+            if store == "moments.zarr" and name == "truth":
+                continue
+            np.testing.assert_array_equal(a[name][...], b[name][...], err_msg=f"{store}/{name}")
+    sa = json.loads((twin_root / "summary.json").read_text())
+    sb = json.loads((file_dir / "results/test/summary.json").read_text())
+    assert sa["f_mean"] == sb["f_mean"] and sa["f_sd"] == sb["f_sd"]
+    assert "rmse_unobserved" in sa and "rmse_unobserved" not in sb
+
+
 def test_second_run_does_nothing(test_run):
     root, _ = test_run
     out = snakemake(root.parent.parent, "--cores", "2", "--configfile", str(ROOT / "config/test.yaml"), "-n")

@@ -1,12 +1,15 @@
 """Template kernels for the action A0 and its exact gradient (see :mod:`depi._jit`).
 
-A0(X, p) = sum over observed (n, l) of the measurement term (Gaussian or Lorentzian)
-         + (beta Rf / 2) sum_{n=0}^{m-1} |g(x(n), x(n+1), p)|^2,
-g(n) = x(n+1) - x(n) - (dt/2) [F(x(n+1), p) + F(x(n), p)].
+A0(X, p) = sum over observed (n, l) of the measurement term at weight Rm_l (Gaussian or
+           Lorentzian)
+         + (beta Rf / 2) sum_{n=0}^{m-1} sum_b wf_b g_b(x(n), x(n+1), p)^2,
+g(n) = x(n+1) - x(n) - (dt/2) [F(x(n+1), p, u(n+1)) + F(x(n), p, u(n))],
 
-``component`` and ``component_grad`` are the model's F_b and dF_b, bound per model.
-Arrays: ``path : (m+1, D)``, ``params : (K,)``, ``y, mask : (m+1, D)``,
-``reads : (D, R)``, caches ``Fc : (m+1, D)`` and ``g : (m, D)``.
+with known inputs u at the grid times and per-component model weights Rf_b = Rf wf_b
+(:class:`depi.kernels.common.Target`). ``component`` and ``component_grad`` are the
+model's F_b and dF_b, bound per model. Arrays: ``path : (m+1, D)``, ``params : (K,)``,
+``y, mask : (m+1, D)``, ``u : (m+1, U)``, ``reads : (D, R)``, caches ``Fc : (m+1, D)``
+and ``g : (m, D)``.
 """
 
 import numpy as np
@@ -14,35 +17,36 @@ import numpy as np
 from depi.kernels.common import gterm, measurement_site, measurement_site_grad
 
 
-def fill_cache(path, params, reads, hdt, Fc, g):
-    """Fill ``Fc[n, b] = F_b(x(n))`` and ``g[n, b]`` from scratch."""
+def fill_cache(path, params, u, reads, hdt, Fc, g):
+    """Fill ``Fc[n, b] = F_b(x(n), p, u(n))`` and ``g[n, b]`` from scratch."""
     m1, D = path.shape
     for n in range(m1):
         xn = path[n]
+        un = u[n]
         for b in range(D):
-            Fc[n, b] = component(xn, params, b, reads)  # noqa: F821  (bound per model)
+            Fc[n, b] = component(xn, params, un, b, reads)  # noqa: F821  (bound per model)
     for n in range(m1 - 1):
         for b in range(D):
             g[n, b] = gterm(path[n + 1, b], path[n, b], Fc[n + 1, b], Fc[n, b], hdt)
 
 
 def measurement_total(path, y, mask, Rm, kind):
-    """The measurement term over observed (n, a) only."""
+    """The measurement term over observed (n, a) only; ``Rm : (D,)`` per component."""
     m1, D = path.shape
     total = 0.0
     for n in range(m1):
         for a in range(D):
             if mask[n, a]:
-                total += measurement_site(y[n, a], path[n, a], Rm, kind)
+                total += measurement_site(y[n, a], path[n, a], Rm[a], kind)
     return total
 
 
-def model_total(g, Rf):
-    """(Rf/2) sum |g|^2."""
+def model_total(g, Rf, wf):
+    """(Rf/2) sum_n sum_b wf_b g_b(n)^2 (``wf : (D,)`` relative per-component weights)."""
     total = 0.0
     for n in range(g.shape[0]):
         for b in range(g.shape[1]):
-            total += g[n, b] * g[n, b]
+            total += wf[b] * (g[n, b] * g[n, b])
     return 0.5 * Rf * total
 
 
@@ -51,8 +55,9 @@ def action_parts(path, params, target):
     m1, D = path.shape
     Fc = np.empty((m1, D))
     g = np.empty((m1 - 1, D))
-    fill_cache(path, params, target.reads, target.hdt, Fc, g)
-    return measurement_total(path, target.y, target.mask, target.Rm, target.kind), model_total(g, target.Rf)
+    fill_cache(path, params, target.u, target.reads, target.hdt, Fc, g)
+    return (measurement_total(path, target.y, target.mask, target.Rm, target.kind),
+            model_total(g, target.Rf, target.wf))  # fmt: skip
 
 
 def action_gradient(path, params, target, gpath, gparams):
@@ -73,27 +78,30 @@ def gradient_into(path, params, target, Fc, g, dx, dp, gpath, gparams):
     ``g : (m, D)``, ``dx : (R,)``, ``dp : (K,)`` (no allocation: for the HMC kernel).
     On return ``Fc`` and ``g`` hold F and g of the path."""
     y, mask, reads, Rm, Rf, hdt, kind = target.y, target.mask, target.reads, target.Rm, target.Rf, target.hdt, target.kind
+    u, wf = target.u, target.wf
     m1, D = path.shape
     R = reads.shape[1]
     K = params.shape[0]
-    fill_cache(path, params, reads, hdt, Fc, g)
+    fill_cache(path, params, u, reads, hdt, Fc, g)
     gpath[:, :] = 0.0
     gparams[:] = 0.0
     for n in range(m1):
         for a in range(D):
             if mask[n, a]:
-                gpath[n, a] += measurement_site_grad(y[n, a], path[n, a], Rm, kind)
+                gpath[n, a] += measurement_site_grad(y[n, a], path[n, a], Rm[a], kind)
     for n in range(m1):
         xn = path[n]
+        un = u[n]
         for b in range(D):
             # x(n) enters g(n-1) as x(n+1) and g(n) as x(n); F_b(x(n)) enters both.
-            w_prev = Rf * g[n - 1, b] if n > 0 else 0.0
-            w_next = Rf * g[n, b] if n < m1 - 1 else 0.0
+            rfb = Rf * wf[b]
+            w_prev = rfb * g[n - 1, b] if n > 0 else 0.0
+            w_next = rfb * g[n, b] if n < m1 - 1 else 0.0
             gpath[n, b] += w_prev - w_next
             wF = -hdt * (w_prev + w_next)
-            component_grad(xn, params, b, reads, dx, dp)  # noqa: F821  (bound per model)
+            component_grad(xn, params, un, b, reads, dx, dp)  # noqa: F821  (bound per model)
             for r in range(R):
                 gpath[n, reads[b, r]] += wF * dx[r]
             for k in range(K):
                 gparams[k] += wF * dp[k]
-    return measurement_total(path, y, mask, Rm, kind) + model_total(g, Rf)
+    return measurement_total(path, y, mask, Rm, kind) + model_total(g, Rf, wf)

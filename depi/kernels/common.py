@@ -26,7 +26,11 @@ class Target(NamedTuple):
     observed : (D,) bool, components observed at least once;  reads : (D, R) int64,
     the components each F_b reads;  touch : (D, W) int64, the components whose F_b read
     x_a (-1 padded), ntouch : (D,) how many;  lo, hi : (K,) parameter bounds;
-    Rm, Rf : weights;  hdt : dt / 2;  kind : :data:`GAUSSIAN` or :data:`LORENTZIAN`.
+    Rm : (D,) each component's measurement weight (read where observed only);
+    Rf : the model weight's scale (beta Rf while annealing) and wf : (D,) each
+    component's share, so g_b's weight is Rf wf_b (a scalar Rf is that Rf with wf = 1,
+    which changes no bit);  u : (m+1, U) known inputs at the grid times;
+    hdt : dt / 2;  kind : :data:`GAUSSIAN` or :data:`LORENTZIAN`.
     """
 
     y: np.ndarray
@@ -37,8 +41,10 @@ class Target(NamedTuple):
     ntouch: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
-    Rm: float
+    Rm: np.ndarray
     Rf: float
+    wf: np.ndarray
+    u: np.ndarray
     hdt: float
     kind: int
 

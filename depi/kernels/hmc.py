@@ -4,7 +4,7 @@ preconditioned by the Gauss-Newton Hessian of A0 (see :mod:`depi._jit`).
 With z = (path in time-major order, parameters) and a fixed factor H = L L^T of the
 Gauss-Newton Hessian
 
-    H = Rf J^T J + diag(measurement curvature),   J = dg/dz,
+    H = J^T diag(Rf_b) J + diag(measurement curvature),   J = dg/dz,
 
 taken at one point during burn-in (:func:`gauss_newton`, :mod:`depi.kernels.banded`),
 one transition is standard HMC with mass matrix H: momentum p ~ N(0, I) in the
@@ -90,6 +90,7 @@ def gauss_newton(path, params, target, ridge, band, border, C):
     (:mod:`depi.kernels.banded`): ``band : (N, 2D)``, ``border : (N + K, K)`` (B in the
     first N rows), ``C : (K, K)``. ``ridge`` is added to the diagonal."""
     y, mask, reads, Rm, Rf, hdt, kind = target.y, target.mask, target.reads, target.Rm, target.Rf, target.hdt, target.kind
+    u, wf = target.u, target.wf
     m1, D = path.shape
     R = reads.shape[1]
     K = params.shape[0]
@@ -108,8 +109,9 @@ def gauss_newton(path, params, target, ridge, band, border, C):
     for n in range(m1 - 1):
         for b in range(D):
             # Row (n, b) of J: dg_b(n)/dz, a few path entries and every parameter.
-            component_grad(path[n], params, b, reads, dx0, dp0)  # noqa: F821  (bound per model)
-            component_grad(path[n + 1], params, b, reads, dx1, dp1)  # noqa: F821
+            component_grad(path[n], params, u[n], b, reads, dx0, dp0)  # noqa: F821  (bound per model)
+            component_grad(path[n + 1], params, u[n + 1], b, reads, dx1, dp1)  # noqa: F821
+            rfb = Rf * wf[b]
             nnz = 0
             for t in range(2):
                 for r in range(R + 1):
@@ -136,20 +138,20 @@ def gauss_newton(path, params, target, ridge, band, border, C):
                 for j in range(nnz):
                     d = cols[i] - cols[j]
                     if 0 <= d <= w:
-                        band[cols[i], d] += Rf * vals[i] * vals[j]
+                        band[cols[i], d] += rfb * vals[i] * vals[j]
                 for k in range(K):
-                    border[cols[i], k] += Rf * vals[i] * vp[k]
+                    border[cols[i], k] += rfb * vals[i] * vp[k]
             for k in range(K):
                 for l in range(K):
-                    C[k, l] += Rf * vp[k] * vp[l]
+                    C[k, l] += rfb * vp[k] * vp[l]
     for n in range(m1):
         for a in range(D):
             if mask[n, a]:
                 if kind == GAUSSIAN:
-                    band[n * D + a, 0] += Rm
+                    band[n * D + a, 0] += Rm[a]
                 else:  # Lorentzian: the Gauss-Newton part of its curvature
                     r = path[n, a] - y[n, a]
-                    band[n * D + a, 0] += 4.0 * Rm / (1.0 + 0.5 * Rm * r * r)
+                    band[n * D + a, 0] += 4.0 * Rm[a] / (1.0 + 0.5 * Rm[a] * r * r)
     for i in range(N):
         band[i, 0] += ridge
     for k in range(K):

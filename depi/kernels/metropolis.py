@@ -94,31 +94,33 @@ def site_commit(path, Fc, g, touch, ntouch, n, a, x_new, Fnew, gprev, gnext):
 
 
 @inline
-def param_delta(path, params, g, reads, half_bRf, hdt, k, p_new, Fs, gs):
+def param_delta(path, params, g, target, half_bRf, k, p_new, Fs, gs):
     """Action change of moving parameter k to ``p_new`` (every model term changes).
 
     Writes the new F and g into ``Fs``, ``gs``; leaves ``params`` unchanged.
     """
+    reads, u, wf, hdt = target.reads, target.u, target.wf, target.hdt
     m1, D = path.shape
     p_old = params[k]
     params[k] = p_new
     for n in range(m1):
         xn = path[n]
+        un = u[n]
         for b in range(D):
-            Fs[n, b] = component(xn, params, b, reads)  # noqa: F821  (bound per model)
+            Fs[n, b] = component(xn, params, un, b, reads)  # noqa: F821  (bound per model)
     params[k] = p_old
     dsq = 0.0
     for n in range(m1 - 1):
         for b in range(D):
             v = gterm(path[n + 1, b], path[n, b], Fs[n + 1, b], Fs[n, b], hdt)
             gs[n, b] = v
-            dsq += v * v - g[n, b] * g[n, b]
+            dsq += wf[b] * (v * v - g[n, b] * g[n, b])
     return half_bRf * dsq
 
 
 def metropolis_run(path, params, state, target, sched, rng, s0, n_sweeps, rec):
     """Sweeps s0 .. s0 + n_sweeps - 1: ``path``, ``params``, ``state`` and ``rec`` in place."""
-    y, mask, observed, reads, touch, ntouch, lo, hi, Rm, Rf, hdt, kind = target
+    y, mask, observed, reads, touch, ntouch, lo, hi, Rm, Rf, wf, u, hdt, kind = target
     step_path, step_params, acc_path, acc_params = state
     acc_window = rec.acc_window
     m1, D = path.shape
@@ -129,7 +131,7 @@ def metropolis_run(path, params, state, target, sched, rng, s0, n_sweeps, rec):
     g = np.empty((m1 - 1, D))
     Fs = np.empty((m1, D))
     gs = np.empty((m1 - 1, D))
-    fill_cache(path, params, reads, hdt, Fc, g)
+    fill_cache(path, params, u, reads, hdt, Fc, g)
     Fnew = np.empty(W)
     gprev = np.empty(W)
     gnext = np.empty(W)
@@ -147,22 +149,23 @@ def metropolis_run(path, params, state, target, sched, rng, s0, n_sweeps, rec):
                 x_old = path[n, a]
                 dA = 0.0
                 if mask[n, a]:
-                    dA = measurement_site(y[n, a], x_new, Rm, kind) - measurement_site(y[n, a], x_old, Rm, kind)
+                    dA = measurement_site(y[n, a], x_new, Rm[a], kind) - measurement_site(y[n, a], x_old, Rm[a], kind)
                 path[n, a] = x_new
                 xn = path[n]
+                un = u[n]
                 dsq = 0.0
                 for j in range(ntouch[a]):
                     b = touch[a, j]
-                    Fb = component(xn, params, b, reads)  # noqa: F821  (bound per model)
+                    Fb = component(xn, params, un, b, reads)  # noqa: F821  (bound per model)
                     Fnew[j] = Fb
                     if n > 0:
                         v = gterm(path[n, b], path[n - 1, b], Fb, Fc[n - 1, b], hdt)
                         gprev[j] = v
-                        dsq += v * v - g[n - 1, b] * g[n - 1, b]
+                        dsq += wf[b] * (v * v - g[n - 1, b] * g[n - 1, b])
                     if n < m:
                         v = gterm(path[n + 1, b], path[n, b], Fc[n + 1, b], Fb, hdt)
                         gnext[j] = v
-                        dsq += v * v - g[n, b] * g[n, b]
+                        dsq += wf[b] * (v * v - g[n, b] * g[n, b])
                 # The hot loop is written out here: as a called function (even inlined at
                 # Numba-IR level) this block ran at a quarter of the speed.
                 path[n, a] = x_old
@@ -180,7 +183,7 @@ def metropolis_run(path, params, state, target, sched, rng, s0, n_sweeps, rec):
             p_new = p_old + step_params[k] * rng.standard_normal()
             if p_new < lo[k] or p_new > hi[k]:
                 continue
-            dA = param_delta(path, params, g, reads, half_bRf, hdt, k, p_new, Fs, gs)
+            dA = param_delta(path, params, g, target, half_bRf, k, p_new, Fs, gs)
             if dA <= 0.0 or rng.random() < np.exp(-dA):
                 params[k] = p_new
                 Fc[:, :] = Fs

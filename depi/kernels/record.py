@@ -106,11 +106,11 @@ def record_step(rec, s, beta, path, params, target, Fc, g, cache_fresh):
         if i >= rec.trace_sweep.shape[0]:
             raise ValueError("record_step: trace buffer too small")
         if not cache_fresh:
-            fill_cache(path, params, target.reads, target.hdt, Fc, g)
+            fill_cache(path, params, target.u, target.reads, target.hdt, Fc, g)
         rec.trace_sweep[i] = s
         rec.trace_beta[i] = beta
         rec.trace_meas[i] = measurement_total(path, target.y, target.mask, target.Rm, target.kind)
-        rec.trace_model[i] = model_total(g, target.Rf)
+        rec.trace_model[i] = model_total(g, target.Rf, target.wf)
         acc = rec.acc_window
         for c in range(3):
             att = acc[2 * c + 1]

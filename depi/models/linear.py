@@ -16,8 +16,11 @@ import sys
 import numpy as np
 
 from depi._jit import jit
-from depi.models.base import Model, register
+from depi.models.base import model_from_module, register
 
+NAME = "linear"
+PARAMETERS = {"p": (-50.0, 50.0)}
+MIN_D = 3
 UP, DOWN = 0.6, 0.3
 
 
@@ -28,27 +31,16 @@ def reads(D):
 
 
 @jit
-def component(x, p, b, reads):
+def component(x, p, u, b, reads):
     return -x[b] + UP * x[reads[b, 2]] - DOWN * x[reads[b, 0]] + p[0]
 
 
 @jit
-def component_grad(x, p, b, reads, dx, dp):
+def component_grad(x, p, u, b, reads, dx, dp):
     dx[0] = -DOWN
     dx[1] = -1.0
     dx[2] = UP
     dp[0] = 1.0
 
 
-MODEL = register(
-    Model(
-        name="linear",
-        param_names=("p",),
-        param_bounds=((-50.0, 50.0),),
-        reads=reads,
-        component=component,
-        component_grad=component_grad,
-        min_D=3,
-        module=sys.modules[__name__],
-    )
-)
+MODEL = register(model_from_module(sys.modules[__name__]))

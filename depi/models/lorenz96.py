@@ -3,6 +3,7 @@
 One parameter, the forcing f (the paper's twin experiment uses f = 8.17, chaotic for
 D = 20). F_a reads x_{a-2}, x_{a-1}, x_a, x_{a+1}, so a change of x_a touches the four
 components a-1, a, a+1, a+2 of g at two time intervals: the paper's 8 model terms.
+No known inputs (u is empty).
 """
 
 import sys
@@ -10,7 +11,11 @@ import sys
 import numpy as np
 
 from depi._jit import jit
-from depi.models.base import Model, register
+from depi.models.base import model_from_module, register
+
+NAME = "lorenz96"
+PARAMETERS = {"f": (0.0, 20.0)}
+MIN_D = 4
 
 
 def reads(D):
@@ -20,12 +25,12 @@ def reads(D):
 
 
 @jit
-def component(x, p, b, reads):
+def component(x, p, u, b, reads):
     return x[reads[b, 1]] * (x[reads[b, 3]] - x[reads[b, 0]]) - x[b] + p[0]
 
 
 @jit
-def component_grad(x, p, b, reads, dx, dp):
+def component_grad(x, p, u, b, reads, dx, dp):
     dx[0] = -x[reads[b, 1]]
     dx[1] = x[reads[b, 3]] - x[reads[b, 0]]
     dx[2] = -1.0
@@ -33,15 +38,4 @@ def component_grad(x, p, b, reads, dx, dp):
     dp[0] = 1.0
 
 
-MODEL = register(
-    Model(
-        name="lorenz96",
-        param_names=("f",),
-        param_bounds=((0.0, 20.0),),
-        reads=reads,
-        component=component,
-        component_grad=component_grad,
-        min_D=4,
-        module=sys.modules[__name__],
-    )
-)
+MODEL = register(model_from_module(sys.modules[__name__]))

@@ -11,8 +11,14 @@ from depi.config import from_dict
 from depi.schedule import estimated_seconds
 from depi.storage import marker
 
+# A --configfile's model-specific mappings replace config/config.yaml's (Snakemake would
+# merge them: lorenz96's twin.params.f into another model's parameters).
+guard.replace_model_mappings(config, workflow.overwrite_configfiles)
 validate(config, "../schemas/config.schema.yaml")
-CFG = from_dict(config)  # validates again, into depi's frozen dataclasses
+try:
+    CFG = from_dict(config)  # validates again, into depi's frozen dataclasses (reads a model or data file)
+except ValueError as exc:
+    raise WorkflowError(f"config: {exc}") from None
 
 EXPERIMENT = f"results/{CFG.experiment}"
 
@@ -45,7 +51,7 @@ SEEDS = [f"{s:03d}" for s in CFG.seeds.ids] if CFG.mode == "seeds" else []
 RESULTS = f"{EXPERIMENT}/seed_{{seed}}" if SEEDS else EXPERIMENT
 CHAINS = list(range(CFG.run.chains))
 CHUNKS = list(range(CFG.run.chunks))
-HAS_PREDICTION = CFG.twin.m_pred > 0
+HAS_PREDICTION = CFG.m_pred > 0
 COMPONENTS = list(range(CFG.model.D)) if CFG.figures.components == "all" else list(CFG.figures.components)
 
 
@@ -57,6 +63,11 @@ wildcard_constraints:
     Rf=r"[0-9.]+",
     b=r"\d{3}",
     seed=r"\d{3}",
+
+
+def data_inputs():
+    """The user's files the data depend on (a changed one makes the data again)."""
+    return [f for f in (CFG.model.file, CFG.data.observations) if f is not None]
 
 
 def store(name):
@@ -115,7 +126,7 @@ def compare_with_input():
 
 def recording_mem_mb():
     """Python and rerun (about 500 MB) plus the chain's path snapshots, twice over."""
-    sites = (CFG.twin.m + 1) * CFG.model.D + 1
+    sites = (CFG.m + 1) * CFG.model.D + 1
     return int(500 + 3 * 8 * CFG.total_sweeps / CFG.recording.path_every * sites / 1e6)
 
 
@@ -139,7 +150,7 @@ def landscape_batches():
 def relax_minutes(seconds_per_relaxation=2.0, safety=5.0):
     """About 1-2 s per relaxation at D = 20, m = 80 (benchmarks/bench_relax.py), scaled."""
     land = CFG.landscape
-    per_batch = land.starts / land.batches * seconds_per_relaxation * (CFG.twin.m + 1) * CFG.model.D / 1620
+    per_batch = land.starts / land.batches * seconds_per_relaxation * (CFG.m + 1) * CFG.model.D / 1620
     return max(5, int(safety * per_batch / 60) + 5)
 
 
@@ -158,7 +169,7 @@ def final_outputs():
 def sampling_mem_mb(sweeps, safety=3.0):
     """Python, Numba and zarr (about 500 MB) plus what the job holds: the thinned
     samples, end states and path snapshots of its sweeps, at 8 bytes a value."""
-    sites = (CFG.twin.m + 1) * CFG.model.D + 1
+    sites = (CFG.m + 1) * CFG.model.D + 1
     values = sweeps / CFG.sampler.thin * sites + sweeps / CFG.sampler.end_stride * (CFG.model.D + 1)
     if CFG.recording.enabled:
         values += sweeps / CFG.recording.path_every * sites
@@ -174,5 +185,5 @@ def chunk_range(k):
 def sampling_minutes(start, stop, safety=3.0):
     """Runtime estimate of sweeps [start, stop) of a chain, from each phase's kernel's
     rate (depi.schedule.estimated_seconds), with a safety factor."""
-    seconds = estimated_seconds(CFG.sampler, (CFG.twin.m + 1) * CFG.model.D, start, stop)
+    seconds = estimated_seconds(CFG.sampler, (CFG.m + 1) * CFG.model.D, start, stop)
     return max(5, int(safety * seconds / 60) + 5)

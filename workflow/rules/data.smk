@@ -1,5 +1,8 @@
 rule twin:
-    """Twin data: RK4 truth after spin-up, noisy observations of it."""
+    """The experiment's data: a twin (RK4 truth after spin-up, noisy observations of
+    it), or the observations and known inputs of data.observations."""
+    input:
+        data_inputs(),
     output:
         twin=store("twin.zarr"),
     log:

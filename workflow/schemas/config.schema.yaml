@@ -33,8 +33,14 @@ properties:
     additionalProperties: false
     default: {}
     properties:
-      name: {type: string, default: lorenz96, description: a registered model (depi.models)}
-      D: {type: integer, minimum: 3, default: 20, description: state dimension}
+      name: {type: string, default: lorenz96, description: a shipped model (depi.models)}
+      file:
+        type: [string, "null"]
+        default: null
+        description: >
+          the user's own model file (.py, relative to the working directory; the names it
+          defines are documented in depi/models/base.py); wins over name
+      D: {type: integer, minimum: 1, default: 20, description: state dimension}
       bounds:
         type: [object, "null"]
         description: uniform prior support per parameter name, [low, high]; parameters not named (or null) keep the model's own
@@ -72,13 +78,35 @@ properties:
         description: last n with observations (null, the default, is m); later times are sampled without data
         default: null
       seed: {type: integer, minimum: 0, default: 2026}
+      x0:
+        type: [array, "null"]
+        items: {type: number}
+        default: null
+        description: the state the spin-up starts from (null, the default, is a seeded N(0, 1) draw)
+      inputs:
+        type: [object, "null"]
+        default: null
+        description: >
+          the generator of each known input of the model, by input name (depi.inputs:
+          e.g. {I_inj: {kind: lorenz63, ...}})
+        additionalProperties: {type: object}
   action:
     type: object
     additionalProperties: false
     default: {}
     properties:
-      Rm: {type: number, exclusiveMinimum: 0, default: 8.0}
-      Rf: {type: number, exclusiveMinimum: 0, default: 100.0}
+      Rm:
+        type: [number, array]
+        items: {type: number, exclusiveMinimum: 0}
+        exclusiveMinimum: 0
+        default: 8.0
+        description: measurement weight, or one per observed component (ascending index); 1/sigma^2 for Gaussian noise
+      Rf:
+        type: [number, array]
+        items: {type: number, exclusiveMinimum: 0}
+        exclusiveMinimum: 0
+        default: 100.0
+        description: model-error weight, or one per state component
       measurement: {type: string, default: gaussian, description: the measurement error's distribution}
   sampler:
     type: object
@@ -175,6 +203,18 @@ properties:
       gtol: {type: number, exclusiveMinimum: 0, default: 0.001, description: stop when the gradient norm is below}
       seed: {type: integer, minimum: 0, default: 7}
       action_atol: {type: number, exclusiveMinimum: 0, default: 0.01, description: final actions closer are one minimum}
+  data:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      observations:
+        type: [string, "null"]
+        default: null
+        description: >
+          observations (and known inputs) from a file instead of a twin: .csv, .nc or .zarr,
+          relative to the working directory (formats: depi/datafile.py)
+      m_pred: {type: integer, minimum: 0, default: 0, description: the file's last m_pred rows are the prediction window}
   seeds:
     type: object
     additionalProperties: false
