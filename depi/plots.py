@@ -40,8 +40,9 @@ def plot_shape(ax: Axes, t, skewness, kurtosis, t_end=None) -> None:
     ax.legend(loc="best", fontsize="small")
 
 
-def component_figure(moments: dict, twin, a: int):
-    """A two-panel figure for component ``a``: estimate and (skewness, kurtosis)."""
+def component_figure(moments: dict, twin, a: int, name: str | None = None):
+    """A two-panel figure for component ``a`` (called ``name``, default x_a): estimate and
+    (skewness, kurtosis)."""
     import matplotlib.pyplot as plt
 
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 3.8), constrained_layout=True)
@@ -50,10 +51,10 @@ def component_figure(moments: dict, twin, a: int):
     mask = twin.obs.mask[:, a]
     truth = None if twin.truth is None else twin.truth[: len(t), a]
     plot_estimate(left, t, moments["mean"][:, a], moments["rms"][:, a], truth,
-                  twin.obs.t[mask], twin.obs.y[mask, a], t_end, label=f"x_{a}")  # fmt: skip
+                  twin.obs.t[mask], twin.obs.y[mask, a], t_end, label=name or f"x_{a}")  # fmt: skip
     plot_shape(right, t, moments["skewness"][:, a], moments["kurtosis"][:, a], t_end)
     observed = "observed" if mask.any() else "unobserved"
-    fig.suptitle(f"x_{a} ({observed})")
+    fig.suptitle(f"{name or f'x_{a}'} ({observed})")
     return fig
 
 
@@ -84,10 +85,10 @@ def _save(fig, out: Path) -> None:
     _pyplot().close(fig)
 
 
-def component_png(moments: dict, twin, a: int, out: Path) -> None:
+def component_png(moments: dict, twin, a: int, out: Path, name: str | None = None) -> None:
     """:func:`component_figure` for component ``a``, written to ``out`` (PNG)."""
     _pyplot()
-    _save(component_figure(moments, twin, a), out)
+    _save(component_figure(moments, twin, a, name), out)
 
 
 def landscape_figure(records: list[dict], Rm: float, out: Path) -> None:

@@ -278,4 +278,6 @@ def summarize(cfg: ExperimentConfig, twin_path: Path, posterior: Path, forecast_
 def figure(cfg: ExperimentConfig, twin_path: Path, moments: Path, component: int, out: Path) -> None:
     """The paper's Figure 2/3 layout for one component, as a PNG."""
     data, fp = load_data(cfg, twin_path)
-    plots.component_png(storage.load_moments(moments, expect=fp), data, component, out)
+    model = cfg.model.model  # components named by the model (V, m, ...) keep their names
+    name = model.component_names(cfg.model.D)[component] if model.components is not None else None
+    plots.component_png(storage.load_moments(moments, expect=fp), data, component, out, name)

@@ -14,6 +14,7 @@ the commit named in it. ``assert_matches_reference(name, results)`` fails naming
 array or key that differs. Record afresh (only when an issue says the numbers change)::
 
     python tests/reference.py            # runs every config/test*.yaml in a temp dir
+    python tests/reference.py test-nakl  # records one config afresh, keeps the others
 """
 
 from __future__ import annotations
@@ -93,9 +94,12 @@ def assert_matches_reference(name: str, results: Path) -> None:
     assert not problems, f"{len(problems)} differences from {REFERENCE.name}:\n" + "\n".join(problems[:40])
 
 
-def record() -> dict:
-    """Run every config/test*.yaml (test-prediction after test) in a fresh directory."""
+def record(only=()) -> dict:
+    """Run every config/test*.yaml (test-prediction after test; or the configs ``only``
+    and what they compare with) in a fresh directory."""
     names = sorted(p.stem for p in (ROOT / "config").glob("test*.yaml"))
+    if only:
+        names = [n for n in names if n in only or (n == "test" and "test-prediction" in only)]
     names.sort(key=lambda n: n == "test-prediction")  # compares with `test`
     commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     configs = {}
@@ -112,6 +116,12 @@ def record() -> dict:
 
 if __name__ == "__main__":
     REFERENCE.parent.mkdir(exist_ok=True)
-    data = record()
+    only = tuple(sys.argv[1:])  # record these configs afresh, keep the others
+    data = record(only)
+    if only:
+        old = json.loads(REFERENCE.read_text())
+        data["configs"] = {**old["configs"], **{k: v for k, v in data["configs"].items() if k in only}}
+        data["commit"] = {**({n: old["commit"] for n in old["configs"]} if isinstance(old["commit"], str)
+                             else old["commit"]), **{n: data["commit"] for n in only}}  # fmt: skip
     REFERENCE.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
     print("wrote", REFERENCE)
