@@ -340,7 +340,13 @@ def known_inputs(model: Model, inputs, rows: int) -> np.ndarray:
 def random_start(problem: Problem, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """A random path and parameters: each path value drawn independently from a normal
     distribution with the mean and standard deviation of all observations (the paper
-    starts from "an arbitrary initial path"), each parameter uniformly within its bounds."""
+    starts from "an arbitrary initial path"), or uniformly within the model's
+    ``STATE_RANGES`` where it gives them (components of different scales, e.g. a
+    voltage and gating variables in [0, 1]); each parameter uniformly within its bounds."""
+    ranges = problem.model.state_ranges
+    if ranges is not None:
+        lo, hi = np.array([r[0] for r in ranges]), np.array([r[1] for r in ranges])
+        return rng.uniform(lo, hi, size=(problem.m + 1, problem.D)), rng.uniform(problem.lo, problem.hi)
     y = problem.obs.y[problem.obs.mask]
     spread = y.std() if y.size > 1 and y.std() > 0 else 1.0
     path = rng.normal(y.mean(), spread, size=(problem.m + 1, problem.D))

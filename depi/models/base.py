@@ -26,6 +26,10 @@ which components each F_b reads. A model file defines, at module level:
 ``COMPONENTS``  (optional)
     The names of the D state components: a tuple (then D = its length) or a function
     ``D -> tuple``; default ``x0, x1, ...``. Data files name their columns by these.
+``STATE_RANGES = {"V": (-80.0, 40.0), ...}``  (optional)
+    A typical range of every component (by component name), from which the random
+    starts of the seeding relaxations are drawn uniformly; default: a normal draw with
+    the observations' mean and spread for every component.
 ``MIN_D``, ``MAX_D``  (optional, default 1 and None)
     The state dimensions the model is defined for.
 ``NAME``  (optional, default the file's stem)
@@ -91,6 +95,7 @@ class Model:
     max_D: int | None = None
     input_names: tuple[str, ...] = ()
     components: tuple[str, ...] | Callable[[int], tuple[str, ...]] | None = None
+    state_ranges: tuple[tuple[float, float], ...] | None = None
 
     @property
     def K(self) -> int:
@@ -218,6 +223,18 @@ def model_from_module(module: types.ModuleType, name: str | None = None) -> Mode
         if not hasattr(funcs[fname], "py_func"):  # not yet a Numba dispatcher
             funcs[fname] = jit(funcs[fname])
     components = getattr(module, "COMPONENTS", None)
+    ranges = getattr(module, "STATE_RANGES", None)
+    if ranges is not None:
+        names = tuple(components) if isinstance(components, (tuple, list)) else None
+        if not isinstance(ranges, dict) or names is None or set(ranges) != set(names):
+            raise ValueError(f"{where}: STATE_RANGES must map every name of a fixed COMPONENTS tuple to a "
+                             f"(low, high) range, got {ranges!r}")  # fmt: skip
+        for n in names:
+            r = ranges[n]
+            if not (np.ndim(r) == 1 and len(r) == 2 and all(_is_number(v) and math.isfinite(v) for v in r)
+                    and r[0] < r[1]):  # fmt: skip
+                raise ValueError(f"{where}: STATE_RANGES.{n}: need finite low < high, got {r!r}")
+        ranges = tuple((float(ranges[n][0]), float(ranges[n][1])) for n in names)
     try:
         return Model(
             name=name or getattr(module, "NAME", None) or Path(where).stem,
@@ -230,6 +247,7 @@ def model_from_module(module: types.ModuleType, name: str | None = None) -> Mode
             max_D=getattr(module, "MAX_D", None),
             input_names=tuple(getattr(module, "INPUTS", ())),
             components=components,
+            state_ranges=ranges,
             module=module,
         )
     except ValueError as exc:
