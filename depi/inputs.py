@@ -52,7 +52,7 @@ _REQUIRED = object()
 
 def _number(key, value):
     if not isinstance(value, numbers.Real) or isinstance(value, (bool, np.bool_)) or not math.isfinite(value):
-        hint = " (YAML reads 1e3 as a string: write 1.0e3)" if isinstance(value, str) else ""
+        hint = " (YAML reads 1e3 and 1.0e3 as strings: write 1.0e+3)" if isinstance(value, str) else ""
         raise ValueError(f"{key}: must be a finite number, got {value!r}{hint}")
     return float(value)
 
