@@ -15,8 +15,8 @@ per input, set in the config as ``twin.inputs.<name>: {kind: ..., ...}``:
     Lorenz63 system dx/ds = sigma (y - x), dy/ds = x (rho - z) - y, dz/ds = x y - beta z
     (sigma = 10, rho = 28, beta = 8/3) in its own time s = time_scale (t - start), from
     a state drawn from ``seed`` and run for :data:`SPINUP` time units onto the attractor
-    first, integrated by RK4 in steps of at most :data:`MAX_STEP` (and never across a
-    grid time), and u = offset + scale (c - mean_c) / sd_c for the chosen component c,
+    first (RK4 steps of :data:`SPINUP_STEP`), then integrated by RK4 in steps of at most
+    :data:`MAX_STEP` (and never across a grid time), and u = offset + scale (c - mean_c) / sd_c for the chosen component c,
     with the attractor's long-run mean and standard deviation (:data:`NORMALISERS`):
     ``offset`` is u's long-run mean and ``scale`` its long-run standard deviation.
 ``sine`` {amplitude, period, offset = 0.0, phase = 0.0}
@@ -39,10 +39,15 @@ import numpy as np
 
 from depi._jit import jit
 
-#: Lorenz63 time units run before the series starts, so it starts on the attractor.
+#: Lorenz63 time units run before the series starts, so it starts on the attractor, and
+#: the RK4 step of that run. They define the map from a seed to a starting state: changing
+#: either changes every lorenz63 series.
 SPINUP = 50.0
-#: Largest internal RK4 step, in Lorenz63 time units.
-MAX_STEP = 0.005
+SPINUP_STEP = 0.005
+#: Largest RK4 step between grid times, in Lorenz63 time units: the waveform differs
+#: from the exact Lorenz63 solution by about 5e-8 after 2 time units (3e-5 with 0.005),
+#: so grids of different spacing sample the same waveform.
+MAX_STEP = 0.001
 #: Long-run (mean, standard deviation) of x, y and z on the Lorenz63 attractor (measured
 #: over 10,000 time units from four random starts; they agree to 0.1 %).
 NORMALISERS = {"x": (0.0, 7.92), "y": (0.0, 9.01), "z": (23.55, 8.63)}
@@ -230,7 +235,7 @@ def _lorenz63(spec, t, name):
                          "(Lorenz63 cannot be run backwards)")  # fmt: skip
     rng = np.random.default_rng(spec["seed"])
     state = rng.uniform(-10.0, 10.0, 3) + np.array([0.0, 0.0, 25.0])
-    steps = int(math.ceil(SPINUP / MAX_STEP))
+    steps = int(round(SPINUP / SPINUP_STEP))
     _l63_advance(state, SPINUP / steps, steps)
     s = spec["time_scale"] * (t - start)
     out = np.empty((t.size, 3))
@@ -267,7 +272,8 @@ def _l63_sample(state, s, max_step, out):
     for i in range(out.shape[0]):
         span = s[i + 1] - s[i]
         if span > 0.0:
-            steps = int(np.ceil(span / max_step))
+            # A span of max_step up to rounding is one step, not two.
+            steps = max(1, int(np.ceil(span / max_step - 1e-9)))
             _l63_advance(state, span / steps, steps)
         out[i, 0] = state[0]
         out[i, 1] = state[1]
