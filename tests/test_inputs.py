@@ -116,6 +116,25 @@ def test_lorenz63_integrator_against_scipy():
     np.testing.assert_allclose(out, ref, atol=1e-6)
 
 
+def test_lorenz63_solves_lorenz63_in_scaled_time():
+    # Undo the normalisation of the three components of one seed: the state (x, y, z)
+    # must satisfy d(x, y, z)/dt = time_scale * F(x, y, z), checked by central
+    # differences (error ~ (0.001)^2 / 6 * |F''| ~ 1e-4 of |F|, below the 1e-3 tolerance,
+    # while a 1e-3 error in the time scaling or a normaliser would show).
+    ts = 0.1
+    t = 0.01 * np.arange(3001)
+    state = []
+    for c in "xyz":
+        u = inputs.generate({"kind": "lorenz63", "scale": 1.0, "time_scale": ts, "seed": 5, "component": c}, t, "I")
+        mean, sd = inputs.NORMALISERS[c]
+        state.append(mean + sd * u)
+    x, y, z = np.array(state)
+    F = np.array([10.0 * (y - x), x * (28.0 - z) - y, x * y - 8.0 / 3.0 * z])[:, 1:-1]
+    fd = (np.array(state)[:, 2:] - np.array(state)[:, :-2]) / (2 * 0.01)
+    assert np.abs(fd - ts * F).max() < 1e-3 * ts * np.abs(F).max()
+    assert np.abs(fd - 1.001 * ts * F).max() > 1e-3 * ts * np.abs(F).max()
+
+
 def test_lorenz63_time_scale_and_grid():
     # time_scale 2 on t is time_scale 1 on 2 t (the same Lorenz63 times), and a coarse
     # grid samples the same waveform as a fine one (to RK4 accuracy over 4 time units).
