@@ -16,9 +16,12 @@ per input, set in the config as ``twin.inputs.<name>: {kind: ..., ...}``:
     (sigma = 10, rho = 28, beta = 8/3) in its own time s = time_scale (t - start), from
     a state drawn from ``seed`` and run for :data:`SPINUP` time units onto the attractor
     first (RK4 steps of :data:`SPINUP_STEP`), then integrated by RK4 in steps of at most
-    :data:`MAX_STEP` (and never across a grid time), and u = offset + scale (c - mean_c) / sd_c for the chosen component c,
-    with the attractor's long-run mean and standard deviation (:data:`NORMALISERS`):
-    ``offset`` is u's long-run mean and ``scale`` its long-run standard deviation.
+    :data:`MAX_STEP` (and never across a grid time). u = offset + scale (c - mean_c) / sd_c
+    for the chosen component c, with the attractor's long-run mean and standard
+    deviation (:data:`NORMALISERS`): ``offset`` is u's long-run mean and ``scale`` its
+    long-run standard deviation. The waveform starts at ``start`` (default: the grid's
+    first time, so a grid that starts earlier, for a spin-up, shifts it; give ``start``
+    to sample one waveform on different grids).
 ``sine`` {amplitude, period, offset = 0.0, phase = 0.0}
     u(t) = offset + amplitude sin(2 pi t / period + phase).
 ``chirp`` {amplitude, f0, f1, duration, offset = 0.0, start = 0.0}
@@ -138,7 +141,7 @@ KINDS = {
 }
 
 
-def check(spec, name: str) -> dict:
+def check(spec: dict, name: str) -> dict:
     """Validate one input's generator settings; return them with the defaults filled in.
 
     Parameters
@@ -185,7 +188,7 @@ def check(spec, name: str) -> dict:
     return out
 
 
-def generate(spec, t, name: str) -> np.ndarray:
+def generate(spec: dict, t: np.ndarray, name: str) -> np.ndarray:
     """The known input u on the time grid ``t``.
 
     Parameters
