@@ -9,7 +9,7 @@ of ``relax_ladder`` values beta = beta0 .. 1 of Rf -> beta Rf (a path fitting th
 loosely first, the dynamics enforced gradually); at each it makes ``relax_transitions``
 HMC transitions at that beta (with that beta's Gauss-Newton preconditioner, its step
 adapted), so the path can still hop between the shallow basins of the tempered action;
-at beta = 1 L-BFGS-B takes it to the minimum. With ``relax_transitions: 0`` each step
+at beta = 1 ``relax_method`` (L-BFGS-B, or damped Gauss-Newton) takes it to the minimum. With ``relax_transitions: 0`` each step
 is a deterministic L-BFGS-B relaxation instead; measured on 11 twin data sets, that
 reaches the lowest minimum from far fewer starts on some (README: Sampling).
 
@@ -24,8 +24,8 @@ import logging
 
 import numpy as np
 
+from depi.gauss_newton import gauss_newton_factor
 from depi.kernels import hmc
-from depi.kernels.banded import bordered_cholesky
 from depi.kernels.common import Schedule
 from depi.problem import Problem, random_start
 from depi.relax import relax
@@ -46,9 +46,10 @@ def seed_by_relaxation(problem: Problem, settings, rng: np.random.Generator):
             if settings.relax_transitions > 0:
                 hmc_transitions(problem, beta, path, params, rng, step, settings.relax_transitions, settings)
             else:
-                r = relax(problem, path, params, method="lbfgs", gtol=float(settings.relax_gtol), beta=float(beta))
+                r = relax(problem, path, params, method=settings.relax_method, gtol=float(settings.relax_gtol),
+                          beta=float(beta))  # fmt: skip
                 path, params = r.path, r.params
-        r = relax(problem, path, params, method="lbfgs", gtol=float(settings.relax_gtol))
+        r = relax(problem, path, params, method=settings.relax_method, gtol=float(settings.relax_gtol))
         actions.append(r.action)
         log.info("relaxation %d/%d: A0 = %.2f", i + 1, settings.relax_starts, r.action)
         if best is None or r.action < best.action:
@@ -70,30 +71,10 @@ def hmc_transitions(problem: Problem, beta: float, path, params, rng, step, n: i
                                       float(settings.hmc_jitter), rng, int(n))  # fmt: skip
 
 
-def gauss_newton_factor(problem: Problem, path, params, ridge: float = 0.0, beta: float = 1.0):
-    """(band, border): the bordered band Cholesky factor (:mod:`depi.kernels.banded`) of
-    the Gauss-Newton Hessian of A0 at (path, params), with the model weights Rf -> beta Rf."""
-    N, D, K = (problem.m + 1) * problem.D, problem.D, problem.K
-    band = np.zeros((N, 2 * D))
-    border = np.zeros((N + K, K))
-    C = np.zeros((K, K))
-    target = problem.target._replace(Rf=float(beta * problem.target.Rf))
-    problem.model.kernels.gauss_newton(problem.check_path(path), problem.check_params(params), target, float(ridge),
-                                       band, border, C)  # fmt: skip
-    try:
-        bordered_cholesky(band, border, C)
-    except ValueError:
-        raise ValueError(
-            "HMC preconditioner: the Gauss-Newton Hessian of A0 is singular here (is some component or parameter "
-            "not constrained by the data and the model?); use kernel: metropolis"
-        ) from None
-    return band, border
-
-
 def preconditioner(problem: Problem, path, params, settings):
     """The HMC mass matrix's factor for a chain at (path, params): the Gauss-Newton
     Hessian at the minimum of A0 nearest to the chain's state (relaxed by L-BFGS-B;
     the chain itself stays where it is)."""
-    r = relax(problem, path, params, method="lbfgs", gtol=float(settings.relax_gtol))
+    r = relax(problem, path, params, method=settings.relax_method, gtol=float(settings.relax_gtol))
     log.info("HMC preconditioner: Gauss-Newton Hessian at the nearby minimum A0 = %.2f", r.action)
     return gauss_newton_factor(problem, r.path, r.params)

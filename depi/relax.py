@@ -6,8 +6,11 @@ method (the flow is stiff: explicit steps are held to 2 / (largest Hessian eigen
 and the Hessian sparsity from the model's ``reads`` makes its finite-difference
 Jacobian cheap), until |dA0/dX| < gtol; ``lbfgs`` is scipy's bounded quasi-Newton
 minimiser, faster, and from a given start it can end in another minimum than the flow
-does. Parameters stay within their bounds (the uniform prior's support): the flow's
-parameter velocity is zeroed at a bound it pushes against.
+does; ``gn`` is damped Gauss-Newton (Levenberg-Marquardt) on the banded Gauss-Newton
+Hessian (:mod:`depi.gauss_newton`), for stiff models with weights of very different
+sizes (the neuron model), where the gradient methods crawl. Parameters stay within
+their bounds (the uniform prior's support): the flow's parameter velocity is zeroed at
+a bound it pushes against, the other methods project onto the bounds.
 
 Used by the landscape experiment (:mod:`depi.landscape`), the seeding of chains and the
 HMC/MALA preconditioner (:mod:`depi.burnin`).
@@ -20,9 +23,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from depi.gauss_newton import gauss_newton_factor, solve
 from depi.problem import Problem
 
-__all__ = ["Relaxation", "hessian_sparsity", "relax"]
+__all__ = ["METHODS", "Relaxation", "hessian_sparsity", "relax"]
+
+METHODS = ("flow", "lbfgs", "gn")
 
 
 @dataclass(frozen=True)
@@ -73,8 +79,10 @@ def relax(problem: Problem, path, params, method: str = "flow", gtol: float = 1e
     is below ``gtol``.
 
     ``flow``: the gradient flow by BDF with relative tolerance ``rtol``; ``lbfgs``:
-    L-BFGS-B (``beta`` is for it only). Raises if ``max_evals`` gradient evaluations
-    do not get there.
+    L-BFGS-B; ``gn``: damped Gauss-Newton, which also stops when a step lowers A0 by less
+    than ``rtol`` * 1e-3 relative (the minimum to working precision: the gradient norm of
+    a stiff action can stay above any fixed gtol). ``beta`` is for lbfgs and gn. Raises
+    if ``max_evals`` gradient evaluations do not get there (lbfgs, flow).
     """
     path = problem.check_path(path).copy()
     params = problem.check_params(params).copy()
@@ -87,8 +95,10 @@ def relax(problem: Problem, path, params, method: str = "flow", gtol: float = 1e
         action, gnorm, evals = _flow(problem, path, params, gtol, rtol, max_evals)
     elif method == "lbfgs":
         action, gnorm, evals = _lbfgs(problem, path, params, gtol, max_evals, beta)
+    elif method == "gn":
+        action, gnorm, evals = _gauss_newton(problem, path, params, gtol, 1e-3 * rtol, max_evals, beta)
     else:
-        raise ValueError(f"method: must be 'flow' or 'lbfgs', got {method!r}")
+        raise ValueError(f"method: must be one of {list(METHODS)}, got {method!r}")
     return Relaxation(path, params, action, gnorm, evals, time.perf_counter() - t0)
 
 
@@ -137,3 +147,50 @@ def _lbfgs(problem: Problem, path, params, gtol, max_evals, beta=1.0):
     params[...] = np.clip(res.x[n:], problem.lo, problem.hi)
     a0, g = _projected_gradient(problem, np.concatenate([path.ravel(), params]), beta)
     return float(a0), float(np.linalg.norm(g)), int(res.nfev)
+
+
+def _gauss_newton(problem: Problem, path, params, gtol, ftol, max_evals, beta=1.0):
+    """Levenberg-Marquardt: the step (H_GN + lam I)^-1 grad, with parameters at a bound
+    they are pushed against held there, and the step halved (projected onto the bounds)
+    until A0 decreases; lam shrinks after a full step and grows after a shortened one.
+    Stops at |grad| < gtol, at a relative decrease below ``ftol``, or when no step
+    lowers A0."""
+    n = path.size
+    a0, gp, gk = problem.gradient(path, params, beta)
+    lam, evals = 1e-6, 1
+
+    def projected(gp, gk):
+        g = np.concatenate([gp.ravel(), gk])
+        held = ((params <= problem.lo) & (gk > 0)) | ((params >= problem.hi) & (gk < 0))
+        g[n:][held] = 0.0
+        return g, held
+
+    while evals < max_evals:
+        g, held = projected(gp, gk)
+        if np.linalg.norm(g) < gtol:
+            break
+        band, border = gauss_newton_factor(problem, path, params, ridge=lam, beta=beta)
+        step = solve(band, border, g)
+        step[n:][held] = 0.0
+        alpha, accepted = 1.0, False
+        while alpha > 1e-6 and evals < max_evals:
+            new_path = path - alpha * step[:n].reshape(path.shape)
+            new_params = np.clip(params - alpha * step[n:], problem.lo, problem.hi)
+            a1, gp1, gk1 = problem.gradient(new_path, new_params, beta)
+            evals += 1
+            if np.isfinite(a1) and a1 < a0:
+                accepted = True
+                break
+            alpha *= 0.5
+        if not accepted:
+            lam *= 100.0
+            if lam > 1e12:
+                break
+            continue
+        decrease = a0 - a1
+        path[...], params[...], a0, gp, gk = new_path, new_params, a1, gp1, gk1
+        lam = max(lam / 4.0, 1e-12) if alpha == 1.0 else min(lam * 4.0, 1e12)
+        if decrease <= ftol * max(1.0, abs(a0)):
+            break
+    g, _ = projected(gp, gk)
+    return float(a0), float(np.linalg.norm(g)), evals

@@ -29,6 +29,7 @@ from depi.kernels import KERNELS
 from depi.kernels.common import beta_at
 from depi.problem import is_number
 
+RELAX_METHODS = ("lbfgs", "gn")  # depi.relax.relax's methods that take a beta
 BURNINS = ("paper", "relax")
 #: Runtime estimate of one beta step of a seeding relaxation per path value (about 0.2 s
 #: at 1,620 values, a generous budget: ``benchmarks/bench_seeding.py`` measures less).
@@ -92,9 +93,12 @@ class SamplerSettings:
         ``paper``: Metropolis annealing (``anneal_sweeps``) then ``settle_sweeps``.
         ``relax``: start from the lowest of ``relax_starts`` annealed relaxations of A0
         from random paths (:mod:`depi.burnin`: ``relax_ladder`` steps of beta from beta0
-        to 1, ``relax_transitions`` HMC transitions at each, then L-BFGS-B to |grad| <
-        ``relax_gtol``), then ``settle_sweeps`` Metropolis sweeps at beta = 1 (kernel
-        metropolis) or nothing (kernels hmc, mala).
+        to 1, ``relax_transitions`` HMC transitions at each, then ``relax_method`` to
+        |grad| < ``relax_gtol``), then ``settle_sweeps`` Metropolis sweeps at beta = 1
+        (kernel metropolis) or nothing (kernels hmc, mala).
+    relax_method : {"lbfgs", "gn"}
+        The seeding's and the preconditioner's relaxation (:func:`depi.relax.relax`):
+        L-BFGS-B, or damped Gauss-Newton for stiff models (the neuron model).
     hmc_warmup : int
         HMC (or MALA) transitions at the end of burn-in, adapting the leapfrog step every
         ``hmc_adapt_every`` towards acceptance ``hmc_target_accept``.
@@ -118,6 +122,7 @@ class SamplerSettings:
     relax_ladder: int = 20
     relax_transitions: int = 50
     relax_gtol: float = 0.1
+    relax_method: str = "lbfgs"
     hmc_warmup: int = 1000
     hmc_leapfrog: int = 8
     hmc_step: float = 0.2
@@ -134,6 +139,8 @@ class SamplerSettings:
             check_int(name, getattr(self, name), 1)
         check_int("hmc_warmup", self.hmc_warmup, 0)
         check_int("relax_transitions", self.relax_transitions, 0)
+        if not isinstance(self.relax_method, str) or self.relax_method not in RELAX_METHODS:
+            raise ValueError(f"relax_method: must be one of {list(RELAX_METHODS)}, got {self.relax_method!r}")
         if not (is_number(self.hmc_target_accept) and 0.0 < self.hmc_target_accept < 1.0):
             raise ValueError(f"hmc_target_accept: must be in (0, 1), got {self.hmc_target_accept!r}")
         if not (is_number(self.hmc_jitter) and 0.0 <= self.hmc_jitter < 1.0):

@@ -28,8 +28,12 @@ def merged_config(name):
         return {**a, **{k: deep(a[k], v) if isinstance(v, dict) and isinstance(a.get(k), dict) else v
                         for k, v in b.items()}}  # fmt: skip
 
+    from depi.guard import replace_model_mappings
+
     base = yaml.safe_load((ROOT / "config/config.yaml").read_text())
-    return from_dict(deep(base, yaml.safe_load((ROOT / f"config/{name}.yaml").read_text())))
+    merged = deep(base, yaml.safe_load((ROOT / f"config/{name}.yaml").read_text()))
+    replace_model_mappings(merged, [ROOT / f"config/{name}.yaml"])
+    return from_dict(merged)
 
 
 def snakemake(workdir, *args, check=True, **kw):

@@ -1,10 +1,10 @@
 """Shipped models. Importing this package registers them; add a model in one file like
-``lorenz96.py`` and import it here (or from your own code) to register it."""
+``lorenz96.py`` and import it here (or give a config ``model.file``: :mod:`depi.models.userfile`)."""
 
-from depi.models import linear, lorenz96
+from depi.models import linear, lorenz96, nakl
 from depi.models.base import _REGISTRY, Model, register
 
-__all__ = ["Model", "get_model", "known_models", "linear", "lorenz96", "register"]
+__all__ = ["Model", "get_model", "known_models", "linear", "lorenz96", "nakl", "register"]
 
 
 def get_model(name: str) -> Model:

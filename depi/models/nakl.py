@@ -25,9 +25,12 @@ inactivation, no gate becomes a step), and t0_z >= 0.01 ms with t1_z > 0, so tau
 (2.78), so the forecast of any parameter draw inside the bounds is stable.
 """
 
+import sys
+
 import numpy as np
 
 from depi._jit import jit
+from depi.models.base import model_from_module, register
 
 NAME = "nakl"
 
@@ -58,6 +61,8 @@ INPUTS = ("I_inj",)
 COMPONENTS = ("V", "m", "h", "n")
 MIN_D = 4
 MAX_D = 4
+#: The seeding relaxations' random starts: V over its physiological span, gates in [0, 1].
+STATE_RANGES = {"V": (-80.0, 40.0), "m": (0.0, 1.0), "h": (0.0, 1.0), "n": (0.0, 1.0)}
 
 #: The standard true parameter set of the precision-annealing examples (NAKL.md).
 TRUE_PARAMS = {
@@ -141,4 +146,4 @@ def component_grad(x, p, u, b, reads, dx, dp):
     dp[j + 3] = -f * sech2 / tau
 
 
-# MODEL = register(model_from_module(sys.modules[__name__]))  (wired in by the lead)
+MODEL = register(model_from_module(sys.modules[__name__]))

@@ -134,6 +134,7 @@ properties:
       relax_ladder: {type: integer, minimum: 1, default: 20, description: Rf-annealing steps of each relaxation}
       relax_transitions: {type: integer, minimum: 0, default: 50, description: "HMC transitions at each step (0: L-BFGS-B at each)"}
       relax_gtol: {type: number, exclusiveMinimum: 0, default: 0.1}
+      relax_method: {type: string, default: lbfgs, description: "the seeding relaxations' method: lbfgs, or gn (damped Gauss-Newton, for stiff models)"}
       hmc_warmup: {type: integer, minimum: 0, default: 1000}
       hmc_leapfrog: {type: integer, minimum: 1, default: 8}
       hmc_step: {type: number, exclusiveMinimum: 0, default: 0.2}

@@ -1,0 +1,45 @@
+"""The Gauss-Newton Hessian of A0, factored: the HMC/MALA mass matrix and the
+Levenberg-Marquardt relaxation's linear solves.
+
+H = J^T diag(beta Rf_b) J + diag(measurement curvature) + ridge I, J = dg/dz, is banded
+in the path (bandwidth 2D - 1, from the model's ``reads``) with a dense border for the
+parameters; :func:`gauss_newton_factor` assembles it (the model's jitted kernel) and
+factors it (:mod:`depi.kernels.banded`), :func:`solve` applies H^-1.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from depi.kernels.banded import bordered_cholesky, solve_lower, solve_upper
+from depi.problem import Problem
+
+
+def gauss_newton_factor(problem: Problem, path, params, ridge: float = 0.0, beta: float = 1.0):
+    """(band, border): the bordered band Cholesky factor (:mod:`depi.kernels.banded`) of
+    the Gauss-Newton Hessian of A0 at (path, params), with the model weights Rf -> beta Rf."""
+    N, D, K = (problem.m + 1) * problem.D, problem.D, problem.K
+    band = np.zeros((N, 2 * D))
+    border = np.zeros((N + K, K))
+    C = np.zeros((K, K))
+    target = problem.target._replace(Rf=float(beta * problem.target.Rf))
+    problem.model.kernels.gauss_newton(problem.check_path(path), problem.check_params(params), target, float(ridge),
+                                       band, border, C)  # fmt: skip
+    try:
+        bordered_cholesky(band, border, C)
+    except ValueError:
+        raise ValueError(
+            "HMC preconditioner: the Gauss-Newton Hessian of A0 is singular here (is some component or parameter "
+            "not constrained by the data and the model?); use kernel: metropolis"
+        ) from None
+    return band, border
+
+
+
+
+def solve(band: np.ndarray, border: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """H^-1 v for the factor (band, border) of H (a new array)."""
+    out = np.array(v, dtype=np.float64)
+    solve_lower(band, border, out)
+    solve_upper(band, border, out)
+    return out
