@@ -1,4 +1,4 @@
-# DRAFT. A tiny variant of nakl.yaml that runs end to end in about a minute (tests, CI):
+# DRAFT. A tiny variant of nakl.yaml that runs end to end in seconds (tests, CI):
 # the same model, stimulus, noise and weights, an 8 ms window (m = 400: 1604 path values,
 # the size of test.yaml's Lorenz96 path) holding the transient spike from x0 at 1.67 ms
 # and the sub-threshold response after it, a 4 ms forecast, few relaxations and
@@ -44,14 +44,23 @@ action:
   Rf: [1.0e+4, 1.0e+8, 1.0e+8, 1.0e+8]   # YAML 1.1 reads 1.0e4 as a string: the sign is needed
   measurement: gaussian
 sampler:
-  kernel: hmc
-  burnin: relax
-  relax_starts: 2
-  beta0: 1.0e-5
-  relax_ladder: 6      # x 10 per rung: coarse, enough for a smoke test
-  relax_transitions: 10
-  hmc_warmup: 200
-  hmc_leapfrog: 8
+  # The paper's protocol (Metropolis annealing, then Metropolis sweeps): it runs the whole
+  # pipeline in seconds (measured, one chain, this file with the engine at 8a756fc and a
+  # registered nakl: 17 s including compilation, 1,000 sweeps/s), which is this file's job;
+  # it does not estimate well at this length (NaKL needs nakl.yaml's HMC). The HMC path
+  # (burnin: relax) does not fit in a minute at this size with the current engine:
+  # measured, 2 relaxations took 2.8 and 11.7 min and the 200 warmup transitions did not
+  # finish in 10 more; an L-BFGS-B relaxation alone takes 80-150 s here even from the
+  # truth (1.1 ms per gradient), at Rf from [1e2, 1e6 x3] to [1e4, 1e8 x3].
+  kernel: metropolis
+  burnin: paper
+  beta0: 1.0e-5        # Rf0 = beta0 Rf = [0.1, 1e3, 1e3, 1e3], as nakl.yaml
+  anneal_sweeps: 2000
+  settle_sweeps: 500
+  adapt_every: 100
+  adapt_gain: 1.0
+  target_accept: 0.4
+  initial_step: 0.5
   thin: 2
   end_stride: 2
   trace_stride: 10
