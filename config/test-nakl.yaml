@@ -1,8 +1,7 @@
 # DRAFT. A tiny variant of nakl.yaml that runs end to end in seconds (tests, CI):
 # the same model, stimulus, noise and weights, an 8 ms window (m = 400: 1604 path values,
 # the size of test.yaml's Lorenz96 path) holding the transient spike from x0 at 1.67 ms
-# and the sub-threshold response after it, a 4 ms forecast, few relaxations and
-# transitions, 2 chains.
+# and the sub-threshold response after it, a 4 ms forecast, few sweeps, 2 chains.
 experiment: test-nakl
 model:
   name: nakl
