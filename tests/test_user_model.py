@@ -75,7 +75,7 @@ def user_config(tmp: Path, model_path: Path, csv: Path, **sections) -> Path:
         "experiment": "mine",
         "model": {"file": str(model_path), "D": 2},
         "data": {"observations": str(csv), "m_pred": M_PRED},
-        "action": {"Rm": 1 / SIGMA**2, "Rf": [400.0, 100.0]},
+        "action": {"Rm": 1 / SIGMA**2, "Rf": [1.0e4, 4.0e3]},
         "sampler": {"kernel": "hmc", "burnin": "relax", "relax_starts": 2, "relax_ladder": 4,
                     "relax_transitions": 10, "hmc_warmup": 200, "hmc_leapfrog": 8, "thin": 2, "end_stride": 2,
                     "trace_stride": 10},
@@ -135,7 +135,7 @@ BAD_MODELS = {
     "lacks a function": (OSCILLATOR.replace("def component_grad(", "def gradient("), "lacks component_grad"),
     "wrong reads shape": (OSCILLATOR.replace("[[1, 1], [0, 1]]", "[[1, 1], [0, 1], [0, 0]]"),
                           "reads(2) must have shape (2, R), got (3, 2)"),
-    "padding with a derivative": (OSCILLATOR.replace("            dx[1] = 0.0\n", "            dx[1] = 1.0\n"),
+    "padding with a derivative": (OSCILLATOR.replace("        dx[1] = 0.0\n", "        dx[1] = 1.0\n"),
                                   "padded entries must be 0.0"),
     "does not compile": (OSCILLATOR.replace("return x[1]", "return x[1] + undefined_name"), "component("),
 }
@@ -144,6 +144,7 @@ BAD_MODELS = {
 @pytest.mark.parametrize("case", sorted(BAD_MODELS))
 def test_bad_model_file_is_refused_before_anything_is_written(tmp_path, case):
     source, needle = BAD_MODELS[case]
+    assert source != OSCILLATOR  # the edit applied
     model_path, csv, _ = write_experiment(tmp_path)
     model_path.write_text(source)
     _refused(tmp_path, user_config(tmp_path, model_path, csv), needle)
@@ -173,7 +174,9 @@ BAD_DATA = {
 def test_bad_data_file_is_refused_before_anything_is_written(tmp_path, case):
     edit, needle = BAD_DATA[case]
     model_path, csv, _ = write_experiment(tmp_path)
+    before = csv.read_text()
     _csv_variant(csv, edit)
+    assert csv.read_text() != before  # the edit applied
     with pytest.raises(ValueError, match="data.observations: .*measured.csv"):
         from_dict(yaml.safe_load(user_config(tmp_path, model_path, csv).read_text()))
     _refused(tmp_path, user_config(tmp_path, model_path, csv), needle)
@@ -182,8 +185,8 @@ def test_bad_data_file_is_refused_before_anything_is_written(tmp_path, case):
 @pytest.mark.parametrize(
     ("action", "needle"),
     [
-        ({"Rf": [400.0, 100.0, 1.0]}, "action.Rf: has 3 values, need one number or one per state component"),
-        ({"Rf": [400.0, -1.0]}, "action.Rf[1]: must be a positive finite number, got -1.0"),
+        ({"Rf": [1.0e4, 4.0e3, 1.0]}, "action.Rf: has 3 values, need one number or one per state component"),
+        ({"Rf": [1.0e4, -1.0]}, "action.Rf[1]: must be a positive finite number, got -1.0"),
         ({"Rm": [1.0, 2.0]}, "action.Rm: has 2 values, but 1 components are observed ([0])"),
         ({"Rm": 0.0}, "action.Rm: must be a positive finite number, got 0.0"),
     ],
@@ -202,8 +205,10 @@ def test_changed_model_file_is_another_model(tmp_path):
 
     model_path, csv, _ = write_experiment(tmp_path)
     cfg = from_dict(yaml.safe_load(user_config(tmp_path, model_path, csv).read_text()))
-    before = model_fingerprint(cfg)["source_sha256"]
+    before, first = model_fingerprint(cfg)["source_sha256"], cfg.model.model
     model_path.write_text(OSCILLATOR.replace("- p[1] * x[1]", "- 1.0 * p[1] * x[1]"))
     cfg2 = from_dict(yaml.safe_load(user_config(tmp_path, model_path, csv).read_text()))
     assert model_fingerprint(cfg2)["source_sha256"] != before
-    assert cfg2.model.model is not cfg.model.model
+    second = cfg2.model.model
+    assert second is not first and second.module.__name__ != first.module.__name__
+    assert second.kernels.action_parts is not first.kernels.action_parts

@@ -197,6 +197,33 @@ def test_prediction_and_lorentzian_experiments(test_run):
     assert lor.attrs["fingerprint"]["action"]["measurement"] == "lorentzian"
 
 
+def test_nakl_experiment(tmp_path):
+    """The neuron model (config/test-nakl.yaml) end to end: driven by its known current,
+    V observed only, per-component Rf; every parameter reported with its truth, each
+    state's figure, the forecast over the prediction window with the stimulus."""
+    import xarray as xr
+
+    from depi.models import get_model
+
+    snakemake(tmp_path, "--cores", "2", "--configfile", str(ROOT / "config/test-nakl.yaml"))
+    root = tmp_path / "results/test-nakl"
+    cfg = yaml.safe_load((ROOT / "config/test-nakl.yaml").read_text())
+    summary = json.loads((root / "summary.json").read_text())
+    for name in get_model("nakl").param_names:
+        assert summary[f"{name}_true"] == cfg["twin"]["params"][name]
+        assert np.isfinite(summary[f"{name}_mean"]) and summary[f"{name}_sd"] >= 0
+    assert summary["config"]["action"]["Rf"] == cfg["action"]["Rf"]
+    T = cfg["twin"]["m"] + cfg["twin"]["m_pred"] + 1
+    ds = xr.open_zarr(root / "moments.zarr", consolidated=False)
+    assert ds["mean"].shape == (T, 4)
+    twin = zarr.open_group(str(root / "twin.zarr"), mode="r")
+    assert twin["inputs"].shape == (T, 1) and list(twin.attrs["input_names"]) == ["I_inj"]
+    for a in range(4):
+        assert (root / f"figures/x{a:02d}.png").stat().st_size > 0
+    assert isinstance(summary["warnings"], list)
+    assert_matches_reference("test-nakl", root)
+
+
 def test_twin_written_to_csv_and_read_back_gives_identical_moments(test_run, tmp_path):
     """config/test.yaml's twin observations written to CSV and sampled as a user's data
     file: every moment and the forecast bit for bit the same as the twin run's."""

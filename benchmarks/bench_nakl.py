@@ -1,0 +1,147 @@
+"""The neuron model (config/nakl.yaml): what the default kernel gives in the right basin,
+and whether the default seeding finds that basin.
+
+1. Seeding: ``--starts`` annealed relaxations from random starts, as the default burn-in
+   makes them (``relax_method`` and ladder of the config), each one's final A0 beside the
+   A0 of the minimum nearest the truth (damped Gauss-Newton from the twin's truth).
+2. Sampling in the right basin: HMC preconditioned by the Gauss-Newton Hessian (the
+   config's kernel settings, ``--warmup`` + ``--record`` transitions) started at that
+   minimum. Reported against the issue's targets: every parameter's |mean - truth| in
+   posterior sds (target <= 3), the RMSE of the gating variables m, h, n over the window
+   (target < 0.05), and the RK4 forecast from the posterior mean end state with the mean
+   parameters and the known stimulus, scored on spike times (V crossing 0 mV upwards)
+   against the truth's over the prediction window (target: within 1 ms for >= 100 ms).
+   Writes the forecast figure (``--figure``). Not the workflow's chains: one chain from a
+   start the workflow cannot know, so R-hat is not available here.
+
+    python benchmarks/bench_nakl.py [--config config/nakl.yaml] [--m 5000] [--starts 1]
+        [--warmup 500] [--record 2000] [--figure docs/nakl_forecast.png]
+
+The last line is one JSON object with the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from depi.burnin import seed_by_relaxation
+from depi.config import from_dict
+from depi.experiment import make_problem, twin_data
+from depi.forecast import forecast
+from depi.kernels import KERNELS
+from depi.moments import Moments
+from depi.relax import relax
+from depi.sampler import ChainState, sample
+from depi.schedule import phases
+
+
+def spike_times(t, V, threshold=0.0):
+    up = np.flatnonzero((V[:-1] < threshold) & (V[1:] >= threshold))
+    return t[up] + (threshold - V[up]) / (V[up + 1] - V[up]) * (t[up + 1] - t[up])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", default="config/nakl.yaml")
+    ap.add_argument("--m", type=int, default=None, help="window length (default: the config's)")
+    ap.add_argument("--starts", type=int, default=1)
+    ap.add_argument("--warmup", type=int, default=500)
+    ap.add_argument("--record", type=int, default=2000)
+    ap.add_argument("--figure", default="docs/nakl_forecast.png")
+    args = ap.parse_args()
+    raw = yaml.safe_load(Path(args.config).read_text())
+    if args.m is not None:
+        raw["twin"]["m"] = args.m
+    cfg = from_dict(raw)
+    data = twin_data(cfg)
+    problem = make_problem(cfg, data)
+    m = problem.m
+    out = {"m": m, "m_pred": data.m_pred, "sites": (m + 1) * problem.D + problem.K}
+
+    t0 = time.perf_counter()
+    near = relax(problem, data.truth[: m + 1], data.params, method="gn", gtol=0.1)
+    out["nearest_minimum_A0"] = near.action
+    out["nearest_minimum_seconds"] = time.perf_counter() - t0
+    print(f"minimum nearest the truth: A0 = {near.action:.1f} ({out['nearest_minimum_seconds']:.1f} s)", flush=True)
+
+    settings = dataclasses.replace(cfg.sampler, relax_starts=args.starts, hmc_warmup=args.warmup, thin=1,
+                                   end_stride=10, trace_stride=10)  # fmt: skip
+    if args.starts:
+        t0 = time.perf_counter()
+        _, _, actions = seed_by_relaxation(problem, settings, np.random.default_rng(1))
+        out["seeding_A0"] = sorted(map(float, actions))
+        out["seeding_seconds_per_start"] = (time.perf_counter() - t0) / args.starts
+        print(f"seeding: A0 {out['seeding_A0']} ({out['seeding_seconds_per_start']:.0f} s per start)", flush=True)
+
+    names = dict.fromkeys(p.kernel for p in phases(settings))
+    rng = np.random.Generator(np.random.PCG64(2))
+    state = ChainState(path=near.path.copy(), params=near.params.copy(), accept_window=np.zeros(6, np.int64),
+                       sweep=0, rng_state=rng.bit_generator.state,
+                       moments=Moments.empty(out["sites"]), relax_actions=np.zeros(0),
+                       kernels={n: KERNELS[n].init(problem, settings) for n in names})  # fmt: skip
+    t0 = time.perf_counter()
+    trace = sample(problem, settings, state, settings.burnin_sweeps + args.record)
+    out["sampling_seconds"] = time.perf_counter() - t0
+    rec = trace.trace_sweep >= settings.burnin_sweeps
+    out["acceptance"] = float(np.nanmean(trace.accept[rec, 0]))
+    out["hmc_step"] = float(state.kernels["hmc"].step[0])
+    mom = state.moments
+    s = (m + 1) * problem.D
+    mean, sd = mom.mean[s:], mom.rms[s:]
+    z = (mean - data.params) / sd
+    out["parameters"] = {n: {"truth": float(data.params[k]), "mean": float(mean[k]), "sd": float(sd[k]),
+                             "z": float(z[k])} for k, n in enumerate(problem.model.param_names)}  # fmt: skip
+    out["max_abs_z"] = float(np.abs(z).max())
+    path_mean = mom.mean[:s].reshape(m + 1, problem.D)
+    out["gating_rmse"] = {n: float(np.sqrt(np.mean((path_mean[:, a] - data.truth[: m + 1, a]) ** 2)))
+                          for a, n in enumerate(("V", "m", "h", "n")) if a > 0}  # fmt: skip
+
+    fc = forecast(problem.model, path_mean[-1][None], mean[None], problem.dt, data.m_pred,
+                  inputs=data.inputs[m:])  # fmt: skip
+    t_pred = data.t[m:]
+    true_spikes = spike_times(t_pred, data.truth[m:, 0])
+    fc_spikes = spike_times(t_pred, fc.from_mean[:, 0])
+    matched = []
+    for ts in true_spikes:
+        nearest = fc_spikes[np.argmin(np.abs(fc_spikes - ts))] if fc_spikes.size else np.nan
+        matched.append(float(nearest - ts))
+    within = np.abs(np.array(matched)) <= 1.0
+    first_miss = true_spikes[~within][0] if (~within).any() else t_pred[-1]
+    out["forecast_spikes_true"] = true_spikes.round(2).tolist()
+    out["forecast_spikes_predicted"] = fc_spikes.round(2).tolist()
+    out["forecast_spike_errors_ms"] = np.round(matched, 3).tolist()
+    out["forecast_ms_within_1ms"] = float(first_miss - t_pred[0])
+    out["spike_count_true_predicted"] = [int(true_spikes.size), int(fc_spikes.size)]
+    print(json.dumps({k: v for k, v in out.items() if k != "parameters"}, indent=1), flush=True)
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(11, 3.6), constrained_layout=True)
+    window = slice(max(0, m - 1000), m + 1)
+    ax.plot(data.t[window], data.truth[window, 0], color="black", lw=1, label="truth")
+    ax.plot(data.t[window], path_mean[window.start :, 0], color="tab:green", lw=1, label="conditional mean")
+    ax.plot(t_pred, data.truth[m:, 0], color="black", lw=1)
+    ax.plot(t_pred, fc.from_mean[:, 0], color="tab:red", lw=1, label="RK4 forecast (mean state, mean parameters)")
+    ax.axvline(data.t[m], color="grey", ls="--")
+    ax.set_xlabel("t (ms)")
+    ax.set_ylabel("V (mV)")
+    ax.set_title(f"NaKL: voltage forecast after the window (m = {m}); spikes within 1 ms for "
+                 f"{out['forecast_ms_within_1ms']:.0f} ms")  # fmt: skip
+    ax.legend(fontsize="small", loc="lower left")
+    Path(args.figure).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.figure, dpi=110)
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
