@@ -71,7 +71,7 @@ def main() -> None:
     out["nearest_minimum_seconds"] = time.perf_counter() - t0
     print(f"minimum nearest the truth: A0 = {near.action:.1f} ({out['nearest_minimum_seconds']:.1f} s)", flush=True)
 
-    settings = dataclasses.replace(cfg.sampler, relax_starts=args.starts, hmc_warmup=args.warmup, thin=1,
+    settings = dataclasses.replace(cfg.sampler, relax_starts=max(1, args.starts), hmc_warmup=args.warmup, thin=1,
                                    end_stride=10, trace_stride=10)  # fmt: skip
     if args.starts:
         t0 = time.perf_counter()
@@ -128,16 +128,16 @@ def main() -> None:
 
     fig, ax = plt.subplots(figsize=(11, 3.6), constrained_layout=True)
     window = slice(max(0, m - 1000), m + 1)
-    ax.plot(data.t[window], data.truth[window, 0], color="black", lw=1, label="truth")
-    ax.plot(data.t[window], path_mean[window.start :, 0], color="tab:green", lw=1, label="conditional mean")
-    ax.plot(t_pred, data.truth[m:, 0], color="black", lw=1)
-    ax.plot(t_pred, fc.from_mean[:, 0], color="tab:red", lw=1, label="RK4 forecast (mean state, mean parameters)")
+    ax.plot(data.t[window], path_mean[window.start :, 0], color="tab:green", lw=2, label="conditional mean")
+    ax.plot(t_pred, fc.from_mean[:, 0], color="tab:red", lw=2, label="RK4 forecast (mean state, mean parameters)")
+    ax.plot(data.t[window], data.truth[window, 0], color="black", lw=0.8, ls="--", label="truth")
+    ax.plot(t_pred, data.truth[m:, 0], color="black", lw=0.8, ls="--")
     ax.axvline(data.t[m], color="grey", ls="--")
     ax.set_xlabel("t (ms)")
     ax.set_ylabel("V (mV)")
     ax.set_title(f"NaKL: voltage forecast after the window (m = {m}); spikes within 1 ms for "
                  f"{out['forecast_ms_within_1ms']:.0f} ms")  # fmt: skip
-    ax.legend(fontsize="small", loc="lower left")
+    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.0, 1.0))
     Path(args.figure).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.figure, dpi=110)
     print(json.dumps(out))

@@ -97,6 +97,7 @@ sampler:
   relax_ladder: 25     # x 1.58 per rung from 1e-5 to 1 (the literature anneals by 1.5-2)
   relax_transitions: 50
   relax_gtol: 0.1
+  relax_method: gn     # damped Gauss-Newton: L-BFGS-B crawls on this stiff action (80-150 s per relaxation at m = 400)
   hmc_warmup: 1000
   hmc_leapfrog: 8
   hmc_step: 0.2

@@ -74,3 +74,30 @@ def test_minima_counting():
     assert fraction_at_lowest(a, atol=0.01) == pytest.approx(0.4)
     with pytest.raises(ValueError, match="method"):
         relax(small(6, 5, [0]), np.zeros((6, 6)), [8.0], method="newton")
+
+
+@pytest.mark.parametrize("method", ["flow", "lbfgs", "gn"])
+def test_relaxations_honour_per_component_weights(method):
+    """On the linear model A0 is quadratic, so its one minimum is the exact posterior
+    mean (naive.gaussian_posterior, which weighs each component itself): every
+    relaxation method must land there with unequal Rm and Rf per component, and not at
+    the minimum of the equally weighted action."""
+    import naive
+
+    from depi.problem import Observations
+
+    D, m = 4, 10
+    rng = np.random.default_rng(11)
+    mask = np.zeros((m + 1, D), bool)
+    mask[::2, :] = True
+    y = np.where(mask, rng.normal(1.0, 1.0, size=(m + 1, D)), np.nan)
+    weighted = Problem(get_model("linear"), Observations(y, mask, 0.3), Rm=(4.0, 1.0, 9.0, 2.5),
+                       Rf=(4.0, 16.0, 1.0, 8.0), measurement="gaussian")  # fmt: skip
+    equal = Problem(get_model("linear"), Observations(y, mask, 0.3), Rm=4.0, Rf=4.0, measurement="gaussian")
+    path, params = random_start(weighted, rng)
+    r = relax(weighted, path, params, method=method, gtol=1e-8)
+    z = np.concatenate([r.path.ravel(), r.params])
+    mode, _ = naive.gaussian_posterior(weighted)
+    other, _ = naive.gaussian_posterior(equal)
+    np.testing.assert_allclose(z, mode, rtol=0, atol=1e-6)
+    assert np.abs(other - mode).max() > 1e-2  # the weights move the minimum

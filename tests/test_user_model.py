@@ -212,3 +212,27 @@ def test_changed_model_file_is_another_model(tmp_path):
     second = cfg2.model.model
     assert second is not first and second.module.__name__ != first.module.__name__
     assert second.kernels.action_parts is not first.kernels.action_parts
+
+
+def _nakl_config(**twin):
+    cfg = yaml.safe_load((Path(__file__).resolve().parents[1] / "config/test-nakl.yaml").read_text())
+    cfg["twin"].update(twin)
+    return cfg
+
+
+@pytest.mark.parametrize(
+    ("data", "needle"),
+    [
+        (_nakl_config(inputs=None), "twin.inputs.I_inj: missing (nakl needs a generator for its known input I_inj)"),
+        (_nakl_config(inputs={"I_inj": {"kind": "constant", "value": 1.0}, "I_ext": {"kind": "constant"}}),
+         "twin.inputs.I_ext: nakl has no such input (inputs: I_inj)"),
+        (_nakl_config(inputs={"I_inj": {"kind": "wobble"}}), "twin.inputs.I_inj.kind"),
+        (_nakl_config(x0=[-70.0, 0.1]), "twin.x0: has 2 values, need one per component (model.D = 4)"),
+        ({**_nakl_config(), "model": {"name": "nakl", "D": 5}}, "model.D: nakl needs D = 4, got 5"),
+        ({**_nakl_config(), "action": {"Rm": [1.0, 1.0], "Rf": 1.0}}, "action.Rm: has 2 values, but 1 components"),
+    ],
+)
+def test_bad_twin_inputs_and_shapes_are_refused(data, needle):
+    with pytest.raises(ValueError) as err:
+        from_dict(data)
+    assert needle in str(err.value)
