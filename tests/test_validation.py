@@ -285,7 +285,7 @@ def test_safe_names_accepted(name):
         ({"twin": {"observed": [0, True]}}, r"^twin\.observed: True"),
         ({"figures": {"components": [False]}}, r"^figures\.components: False"),
         # The model: its name, its D, its parameters and bounds.
-        ({"model": {"name": "lorenz63"}}, r"^model\.name: unknown model 'lorenz63' \(known: linear, lorenz96\)"),
+        ({"model": {"name": "lorenz63"}}, r"^model\.name: unknown model 'lorenz63' \(known: linear, lorenz96, nakl\)"),
         ({"model": {"D": 3}}, r"^model\.D: lorenz96 needs D >= 4, got 3"),
         ({"model": {"name": "linear", "D": 2}, "twin": {"params": {"p": 1.0}}}, r"^model\.D: linear needs D >= 3, got 2"),
         ({"model": {"bounds": {"f": [5.0, 1.0]}}}, r"^model\.bounds\.f: .*low < high, got \[5\.0, 1\.0\]"),
@@ -354,7 +354,8 @@ def test_config_accepts_what_the_pipeline_can_run():
 
 
 def test_shipped_configs_pass():
-    """Every config in config/, over config.yaml as Snakemake merges them, passes the checks."""
+    """Every config in config/, over config.yaml as Snakemake merges them (and as the
+    workflow then replaces the model-specific mappings), passes the checks."""
     from pathlib import Path
 
     import yaml
@@ -368,8 +369,12 @@ def test_shipped_configs_pass():
                         for k, v in b.items()}}  # fmt: skip
 
     base = yaml.safe_load((root / "config.yaml").read_text())
+    from depi.guard import replace_model_mappings
+
     for path in sorted(root.glob("*.yaml")):
-        from_dict(deep(base, yaml.safe_load(path.read_text()) or {}))
+        merged = deep(base, yaml.safe_load(path.read_text()) or {})
+        replace_model_mappings(merged, [path])
+        from_dict(merged)
 
 
 @pytest.mark.parametrize(
