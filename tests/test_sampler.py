@@ -18,13 +18,19 @@ from depi.sampler import SamplerSettings, init_state, sample
     m=st.integers(1, 5),
     seed=st.integers(0, 2**32 - 1),
     measurement=st.sampled_from(["gaussian", "lorentzian"]),
+    weighted=st.booleans(),
 )
-def test_local_action_changes_decide_like_full_action_differences(model, D, m, seed, measurement):
+def test_local_action_changes_decide_like_full_action_differences(model, D, m, seed, measurement, weighted):
     """Each move's local dA (8 model terms and one measurement term for Lorenz96) must
     equal the full-action difference: replaying the same random draws with full-action
     differences must accept and reject the same moves, through annealing, adaptation and
     recording."""
-    problem = random_problem(model, D, m, seed, measurement, Rf=20.0)
+    # weighted: per-component Rm and Rf (the kernel's general branch; scalar weights take
+    # the one without the per-component multiply).
+    rng = np.random.default_rng(seed)
+    weights = ({"Rm": tuple(rng.uniform(2.0, 12.0, D)), "Rf": tuple(rng.uniform(5.0, 40.0, D))} if weighted
+               else {"Rf": 20.0})  # fmt: skip
+    problem = random_problem(model, D, m, seed, measurement, **weights)
     cfg = SamplerSettings(beta0=0.05, anneal_sweeps=6, settle_sweeps=3, adapt_every=2, thin=1, end_stride=1,
                           trace_stride=1, initial_step=0.7)  # fmt: skip
     state = init_state(problem, cfg, seed)

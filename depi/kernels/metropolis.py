@@ -135,6 +135,10 @@ def metropolis_run(path, params, state, target, sched, rng, s0, n_sweeps, rec):
     Fnew = np.empty(W)
     gprev = np.empty(W)
     gnext = np.empty(W)
+    unit = True  # one model weight for all components (wf = 1): the hot loop skips the multiply
+    for b in range(D):
+        if wf[b] != 1.0:
+            unit = False
     adapt_every = sched.adapt_every
     adapt_gain = sched.adapt_gain
     target_accept = sched.target_accept
@@ -144,6 +148,7 @@ def metropolis_run(path, params, state, target, sched, rng, s0, n_sweeps, rec):
         half_bRf = 0.5 * beta * Rf
 
         for n in range(m1):
+            un = u[n]
             for a in range(D):
                 x_new = path[n, a] + step_path[n, a] * rng.standard_normal()
                 x_old = path[n, a]
@@ -152,7 +157,6 @@ def metropolis_run(path, params, state, target, sched, rng, s0, n_sweeps, rec):
                     dA = measurement_site(y[n, a], x_new, Rm[a], kind) - measurement_site(y[n, a], x_old, Rm[a], kind)
                 path[n, a] = x_new
                 xn = path[n]
-                un = u[n]
                 dsq = 0.0
                 for j in range(ntouch[a]):
                     b = touch[a, j]
@@ -161,11 +165,17 @@ def metropolis_run(path, params, state, target, sched, rng, s0, n_sweeps, rec):
                     if n > 0:
                         v = gterm(path[n, b], path[n - 1, b], Fb, Fc[n - 1, b], hdt)
                         gprev[j] = v
-                        dsq += wf[b] * (v * v - g[n - 1, b] * g[n - 1, b])
+                        if unit:
+                            dsq += v * v - g[n - 1, b] * g[n - 1, b]
+                        else:
+                            dsq += wf[b] * (v * v - g[n - 1, b] * g[n - 1, b])
                     if n < m:
                         v = gterm(path[n + 1, b], path[n, b], Fc[n + 1, b], Fb, hdt)
                         gnext[j] = v
-                        dsq += wf[b] * (v * v - g[n, b] * g[n, b])
+                        if unit:
+                            dsq += v * v - g[n, b] * g[n, b]
+                        else:
+                            dsq += wf[b] * (v * v - g[n, b] * g[n, b])
                 # The hot loop is written out here: as a called function (even inlined at
                 # Numba-IR level) this block ran at a quarter of the speed.
                 path[n, a] = x_old
