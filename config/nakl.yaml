@@ -88,8 +88,12 @@ action:
   Rf: [1.0e+4, 1.0e+8, 1.0e+8, 1.0e+8]   # YAML 1.1 reads 1.0e4 as a string: the sign is needed
   measurement: gaussian
 sampler:
-  # Starting points modelled on config.yaml, not yet measured on NaKL (the engine does
-  # not take inputs yet). The path has 5001 x 4 values (12 x the Lorenz96 main job's).
+  # depi's default sampling (README: The neuron model). Measured: in the right basin this
+  # kernel meets the gating and forecast targets (benchmarks/bench_nakl.py), but the
+  # seeding does not find that basin: at m = 400 each annealed Gauss-Newton relaxation
+  # took 157-168 s and ended in a wrong minimum; scaled to m = 5000 and this 25-rung
+  # ladder, an estimated ~70 min per start (not run to completion here). The path has
+  # 5001 x 4 values (12 x the Lorenz96 main job's).
   kernel: hmc
   burnin: relax
   relax_starts: 8
