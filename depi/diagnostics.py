@@ -48,3 +48,55 @@ def different_basins(actions, threshold: float = 1.01) -> tuple[bool, float]:
         return False, float("nan")
     r = float(az.rhat(a))
     return bool(r > threshold), r
+
+
+def ebfmi(energy) -> float:
+    """The energy Bayesian fraction of missing information of one chain from the running
+    sums a gradient kernel keeps over its recorded transitions (``State.energy``: count,
+    last H, sum of squared successive differences, mean, sum of squares about the mean):
+    mean((H_t - H_t-1)^2) / var(H) (var with ddof 1), as ``arviz.bfmi`` computes it from
+    the whole series.
+    Below 0.3 the momentum resampling cannot move the chain through the energy levels
+    of the posterior (heavy tails, or a chain still drifting)."""
+    n, _, sq_diff, _, m2 = (float(v) for v in energy)
+    if n < 3 or m2 <= 0.0:
+        return float("nan")
+    return (sq_diff / (n - 1.0)) / (m2 / (n - 1.0))
+
+
+#: A gradient kernel's adapted step below this fraction of its initial one has collapsed.
+STEP_COLLAPSE = 0.1
+#: Recorded acceptance further than this from the adaptation's target is far from it.
+ACCEPT_TOLERANCE = 0.15
+#: E-BFMI below this warns (Betancourt 2016; Stan and ArviZ use the same threshold).
+EBFMI_MIN = 0.3
+
+
+def kernel_warnings(kernel: str, initial_step: float, target_accept: float, steps, accept, energies) -> list[str]:
+    """Warnings on the recording kernel of every chain: ``steps`` (chain,) its adapted
+    step (gradient kernels; None for Metropolis, whose per-site steps follow each value's
+    own posterior width), ``accept`` (chain,) its mean acceptance while recording (of
+    the class farthest from the target), ``energies`` (chain, 5) the running sums of :func:`ebfmi`
+    (None for Metropolis, which has no Hamiltonian)."""
+    out = []
+    if steps is not None:
+        ratio = np.asarray(steps, dtype=float) / float(initial_step)
+        bad = np.flatnonzero(ratio < STEP_COLLAPSE)
+        if bad.size:
+            out.append(f"{kernel}: the adapted step collapsed to {np.round(ratio[bad], 4).tolist()} of its initial "
+                       f"{initial_step:g} in chain(s) {bad.tolist()} (below {STEP_COLLAPSE:g}): the mass matrix "
+                       "does not fit the posterior there, so the chain hardly moves")  # fmt: skip
+    acc = np.asarray(accept, dtype=float)
+    bad = np.flatnonzero(~(np.abs(acc - target_accept) <= ACCEPT_TOLERANCE))
+    if bad.size:
+        out.append(f"{kernel}: acceptance while recording {np.round(acc[bad], 3).tolist()} in chain(s) "
+                   f"{bad.tolist()}, far from the target {target_accept:g} (more than {ACCEPT_TOLERANCE:g} off): "
+                   "the step adapted in warm-up does not suit the recorded chain")  # fmt: skip
+    if energies is not None:
+        e = np.array([ebfmi(row) for row in energies])
+        bad = np.flatnonzero(e < EBFMI_MIN)
+        if bad.size:
+            out.append(f"{kernel}: E-BFMI {np.round(e[bad], 3).tolist()} in chain(s) {bad.tolist()} (below "
+                       f"{EBFMI_MIN:g}): the energy levels are explored poorly (heavy tails, or a chain still "
+                       "drifting)")  # fmt: skip
+    return out

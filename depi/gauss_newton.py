@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from depi.kernels.banded import bordered_cholesky, solve_lower, solve_upper
+from depi.kernels.banded import bordered_cholesky, columns, rows_forward, solve_lower, solve_upper
 from depi.problem import Problem
 
 
@@ -40,6 +40,6 @@ def gauss_newton_factor(problem: Problem, path, params, ridge: float = 0.0, beta
 def solve(band: np.ndarray, border: np.ndarray, v: np.ndarray) -> np.ndarray:
     """H^-1 v for the factor (band, border) of H (a new array)."""
     out = np.array(v, dtype=np.float64)
-    solve_lower(band, border, out)
-    solve_upper(band, border, out)
+    solve_lower(columns(band), border, out)
+    solve_upper(rows_forward(band), border, out)
     return out

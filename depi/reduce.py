@@ -18,7 +18,7 @@ import numpy as np
 
 from depi import plots, provenance, storage, tables
 from depi.config import ExperimentConfig
-from depi.diagnostics import convergence, different_basins
+from depi.diagnostics import convergence, different_basins, ebfmi, kernel_warnings
 from depi.experiment import load_data, make_problem
 from depi.forecast import forecast as run_forecast
 from depi.kernels import KERNELS
@@ -124,15 +124,21 @@ def forecast(cfg: ExperimentConfig, twin_path: Path, posterior: Path, checkpoint
 
 
 def chain_diagnostics(cfg: ExperimentConfig, problem: Problem, chains: list[list[Path]], fp: dict) -> dict:
-    """ESS, R-hat (arviz, on the thinned samples of every chain) and the chains' action
-    levels during recording; warnings when R-hat > 1.01 or chains sit in different basins."""
+    """ESS, R-hat (arviz, on the thinned samples of every chain), the chains' action
+    levels during recording and the recording kernel's checks (adapted step, recorded
+    acceptance, E-BFMI: :func:`depi.diagnostics.kernel_warnings`); warnings when R-hat
+    > 1.01, chains sit in different basins, or a kernel check fails."""
     draws, action_means, action_sds, action_traces, seconds = [], [], [], [], 0.0
+    kernel = KERNELS[cfg.sampler.kernel]
+    tunings, accepts = [], []
     for paths in chains:
         traces = []
         for p in paths:
-            _, trace, attrs = storage.load_checkpoint(p, expect=fp)
+            state, trace, attrs = storage.load_checkpoint(p, expect=fp)
             traces.append(trace)
             seconds += attrs["info"]["seconds"]
+        tunings.append(kernel.tuning(cfg.sampler, state.kernels[cfg.sampler.kernel]))
+        accepts.append(recorded_acceptance(traces, cfg.sampler.burnin_sweeps, tunings[-1]["target_accept"]))
         samples = [np.concatenate([t.samples_path.reshape(t.sample_sweep.size, -1), t.samples_params], axis=1)
                    for t in traces]  # fmt: skip
         draws.append(np.concatenate(samples))
@@ -143,8 +149,19 @@ def chain_diagnostics(cfg: ExperimentConfig, problem: Problem, chains: list[list
     names = [f"x{a:02d}(n={n})" for n in range(problem.m + 1) for a in range(problem.D)]
     names += list(problem.model.param_names)
     out = {"action_level_per_chain": action_means, "action_sd_per_chain": action_sds, "warnings": []}
+    out["accept_recorded_per_chain"] = accepts
+    steps = None if tunings[0]["step"] is None else [t["step"] for t in tunings]
+    energies = None if tunings[0]["energy"] is None else [t["energy"] for t in tunings]
+    if steps is not None:
+        out["step_ratio_per_chain"] = [s / tunings[0]["initial_step"] for s in steps]
+    if energies is not None:
+        out["ebfmi_per_chain"] = [ebfmi(e) for e in energies]
+    out["warnings"] += kernel_warnings(cfg.sampler.kernel, tunings[0]["initial_step"], tunings[0]["target_accept"],
+                                       steps, accepts, energies)  # fmt: skip
     if len(draws) < 2 or min(d.shape[0] for d in draws) < 4:
         out["warnings"].append("fewer than 2 chains or 4 thinned samples per chain: no R-hat")
+        for w in out["warnings"]:
+            log.warning("WARNING: %s", w)
         return out
     n = min(d.shape[0] for d in draws)
     diag = convergence(np.stack([d[:n] for d in draws]), names)
@@ -168,6 +185,18 @@ def chain_diagnostics(cfg: ExperimentConfig, problem: Problem, chains: list[list
     for w in out["warnings"]:
         log.warning("WARNING: %s", w)
     return out
+
+
+def recorded_acceptance(traces, record_from: int, target: float) -> float:
+    """A chain's mean acceptance over its recorded trace points, of the class (observed,
+    unobserved components, parameters) farthest from ``target``."""
+    acc = np.concatenate([t.accept[t.trace_sweep >= record_from] for t in traces])
+    if acc.size == 0:
+        return float("nan")
+    with np.errstate(all="ignore"):
+        rates = np.array([np.nanmean(c) if np.isfinite(c).any() else np.nan for c in acc.T])
+    rates = rates[np.isfinite(rates)]
+    return float(rates[np.argmax(np.abs(rates - target))]) if rates.size else float("nan")
 
 
 def diagnostics_table(summary: dict) -> list[tuple[str, ...]]:

@@ -75,6 +75,8 @@ LAYOUT_CHANGES = {
        "... beside the path)",
     4: "the data store holds the known inputs and may hold no truth (observations from a file); attrs steps, "
        "has_truth, input_names, source",
+    5: "a gradient kernel's checkpoint state holds running sums of the Hamiltonian over the recorded transitions "
+       "(kernel/<name>/energy, for E-BFMI)",
 }
 LAYOUT_VERSION = max(LAYOUT_CHANGES)
 

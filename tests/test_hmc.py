@@ -42,8 +42,8 @@ def test_bordered_band_cholesky_matches_dense(N, w, K):
     np.testing.assert_allclose(dense_from_factor(band, border), L, atol=1e-12)
     v = rng.normal(size=N + K)
     lower, upper = v.copy(), v.copy()
-    banded.solve_lower(band, border, lower)
-    banded.solve_upper(band, border, upper)
+    banded.solve_lower(banded.columns(band), border, lower)
+    banded.solve_upper(banded.rows_forward(band), border, upper)
     np.testing.assert_allclose(lower, np.linalg.solve(L, v), atol=1e-12)
     np.testing.assert_allclose(upper, np.linalg.solve(L.T, v), atol=1e-12)
 

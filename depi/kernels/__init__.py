@@ -7,7 +7,9 @@ the chain state (a NamedTuple of arrays) with ``DIMS``, their dimension names in
 checkpoint; ``init(problem, settings)``; ``schedule(settings, phase)``, the phase's
 :class:`~depi.kernels.common.Schedule` with its adaptation settings; ``run(...)``, one
 phase's sweeps recorded by :func:`depi.kernels.record.record_step`; ``PRECONDITIONED``
-(whether it needs the Gauss-Newton mass matrix at its phase's start); and
+(whether it needs the Gauss-Newton mass matrix at its phase's start);
+``tuning(settings, state)``, what the summary's kernel checks read (initial and adapted
+step, acceptance target, energy sums: :func:`depi.diagnostics.kernel_warnings`); and
 ``NS_PER_SITE_STEP`` (the cluster runtime estimate). Adding a kernel is its module and
 one line in :data:`KERNELS`.
 """

@@ -8,7 +8,10 @@ bordered by K dense rows and columns for the parameters, which every model term 
 
 Its factor H = L L^T is L = [[L_A, 0], [W^T, L_S]] with A = L_A L_A^T, W = L_A^{-1} B and
 L_S L_S^T = C - W^T W. Storage: ``band[i, j] = L_A[i, i - j]`` for j = 0..w (lower band
-rows), ``border`` is (N + K, K): W in the first N rows, L_S in the last K.
+rows), ``border`` is (N + K, K): W in the first N rows, L_S in the last K. The
+triangular solves read L_A in two other layouts made from it once per factor
+(:func:`columns` for the forward solve, :func:`rows_forward` for the backward one), in
+which both are contiguous vector updates.
 Cost: factor O(N w^2), each triangular solve O(N w). Not model-specific: plain jit.
 """
 
@@ -38,28 +41,66 @@ def band_cholesky(band):
 
 
 @jit
-def band_solve_lower(band, v):
-    """In place: v <- L_A^{-1} v."""
+def columns(band):
+    """The factor's column layout, for the forward solve: ``cols[j, d] = L_A[j + d, j]``
+    (column j from its diagonal down, contiguous)."""
     N, w1 = band.shape
-    w = w1 - 1
+    cols = np.zeros((N, w1))
     for i in range(N):
-        s = v[i]
-        for j in range(1, min(w, i) + 1):
-            s -= band[i, j] * v[i - j]
-        v[i] = s / band[i, 0]
+        for j in range(min(w1 - 1, i) + 1):
+            cols[i - j, j] = band[i, j]
+    return cols
 
 
 @jit
-def band_solve_upper(band, v):
-    """In place: v <- L_A^{-T} v."""
+def rows_forward(band):
+    """The factor's row layout in ascending columns, for the backward solve:
+    ``rowf[i, k] = L_A[i, i - w + k]`` (``rowf[i, w]`` the diagonal; 0 left of column 0)."""
     N, w1 = band.shape
     w = w1 - 1
-    for i in range(N - 1, -1, -1):
-        v[i] /= band[i, 0]
-        x = v[i]
-        # Row i of L_A^T has L_A[i, i - j] in column i - j: eliminate x from those rows.
-        for j in range(1, min(w, i) + 1):
-            v[i - j] -= band[i, j] * x
+    rowf = np.zeros((N, w1))
+    for i in range(N):
+        for j in range(min(w, i) + 1):
+            rowf[i, w - j] = band[i, j]
+    return rowf
+
+
+@jit
+def band_solve_lower(cols, v):
+    """In place: v <- L_A^{-1} v, from the column layout (:func:`columns`).
+
+    Column-oriented: once x_j is known it is removed from the next w entries at once.
+    Written on contiguous slices with zero-based indices, so the update vectorises
+    (no negative-index wrap-around checks, no reduction to reorder); exact order of
+    operations, no fastmath."""
+    N, w1 = cols.shape
+    w = w1 - 1
+    for j in range(N):
+        x = v[j] / cols[j, 0]
+        v[j] = x
+        e = min(w, N - 1 - j)
+        cj = cols[j, 1 : e + 1]
+        below = v[j + 1 : j + 1 + e]
+        for d in range(e):
+            below[d] -= cj[d] * x
+
+
+@jit
+def band_solve_upper(rowf, v):
+    """In place: v <- L_A^{-T} v, from the ascending row layout (:func:`rows_forward`):
+    from the last row up, x_i is removed from the w entries before it at once
+    (vectorised as :func:`band_solve_lower`)."""
+    N, w1 = rowf.shape
+    w = w1 - 1
+    for r in range(N):
+        i = N - 1 - r
+        x = v[i] / rowf[i, w]
+        v[i] = x
+        s = max(0, w - i)
+        ri = rowf[i, s:w]
+        above = v[i - w + s : i]
+        for k in range(w - s):
+            above[k] -= ri[k] * x
 
 
 @jit
@@ -69,11 +110,12 @@ def bordered_cholesky(band, border, C):
     N = band.shape[0]
     K = C.shape[0]
     band_cholesky(band)
+    cols = columns(band)
     col = np.empty(N)
     for k in range(K):
         for i in range(N):
             col[i] = border[i, k]
-        band_solve_lower(band, col)
+        band_solve_lower(cols, col)
         for i in range(N):
             border[i, k] = col[i]
     S = C.copy()
@@ -99,11 +141,12 @@ def bordered_cholesky(band, border, C):
 
 
 @jit
-def solve_lower(band, border, v):
-    """In place: v <- L^{-1} v for v = (v_path (N), v_params (K))."""
-    N = band.shape[0]
+def solve_lower(cols, border, v):
+    """In place: v <- L^{-1} v for v = (v_path (N), v_params (K)); ``cols`` is L_A's
+    column layout (:func:`columns`)."""
+    N = cols.shape[0]
     K = border.shape[1]
-    band_solve_lower(band, v[:N])
+    band_solve_lower(cols, v[:N])
     for k in range(K):
         s = v[N + k]
         for i in range(N):
@@ -114,9 +157,10 @@ def solve_lower(band, border, v):
 
 
 @jit
-def solve_upper(band, border, v):
-    """In place: v <- L^{-T} v."""
-    N = band.shape[0]
+def solve_upper(rowf, border, v):
+    """In place: v <- L^{-T} v; ``rowf`` is L_A's ascending row layout
+    (:func:`rows_forward`)."""
+    N = rowf.shape[0]
     K = border.shape[1]
     for k in range(K - 1, -1, -1):
         s = v[N + k]
@@ -128,4 +172,4 @@ def solve_upper(band, border, v):
         for k in range(K):
             s += border[i, k] * v[N + k]
         v[i] -= s
-    band_solve_upper(band, v[:N])
+    band_solve_upper(rowf, v[:N])

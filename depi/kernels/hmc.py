@@ -28,8 +28,12 @@ transition (stepping only), :func:`hmc_run` transitions and records, and
 :func:`hmc_advance` transitions without recording (the tempered transitions of the
 seeding relaxations, :mod:`depi.burnin`).
 
-Kernel state (:class:`State`): eps0, the adaptation counter and the factor of H, built
-at the phase's start by the orchestrator (:func:`depi.burnin.preconditioner`).
+Kernel state (:class:`State`): eps0, the adaptation counter, the factor of H, built
+at the phase's start by the orchestrator (:func:`depi.burnin.preconditioner`), and
+running sums of the Hamiltonian over the recorded transitions, for the energy Bayesian
+fraction of missing information (E-BFMI, :func:`depi.diagnostics.ebfmi`): the energy
+of a transition is H = A0 + |p|^2/2 at its end (the accepted point and momentum, or
+the start with the fresh momentum if rejected), as Stan and ArviZ define it.
 """
 
 from typing import NamedTuple
@@ -38,13 +42,13 @@ import numpy as np
 
 from depi._jit import inline
 from depi.kernels.action import gradient_into
-from depi.kernels.banded import solve_lower, solve_upper
+from depi.kernels.banded import columns, rows_forward, solve_lower, solve_upper
 from depi.kernels.common import GAUSSIAN, Schedule
 from depi.kernels.record import count_whole_move, record_step
 
 NAME = "hmc"
 TEMPLATES = ("gauss_newton", "energy_gradient", "hmc_workspace", "hmc_start", "hmc_transition", "hmc_adapt",
-             "hmc_run", "hmc_advance")  # fmt: skip
+             "hmc_energy", "hmc_run", "hmc_advance")  # fmt: skip
 PRECONDITIONED = True
 #: Runtime estimate (workflow/rules/common.smk): ns per path value and leapfrog step,
 #: from an idle ``benchmarks/bench_ess.py`` (commit 1255bea); times ``hmc_leapfrog``.
@@ -58,15 +62,23 @@ class State(NamedTuple):
     accepted: np.ndarray  # (1,) int64, accepted since the last adaptation
     band: np.ndarray  # (N, 2D) factor of the mass matrix (empty until its phase starts)
     border: np.ndarray  # (N + K, K)
+    energy: np.ndarray  # (5,) recorded transitions: count, last H, sum of (H_t - H_t-1)^2, mean, sum of squares about it
 
 
 DIMS = {"step": ("scalar",), "accepted": ("scalar",), "band": ("site", "band"),
-        "border": ("site_or_parameter", "parameter")}  # fmt: skip
+        "border": ("site_or_parameter", "parameter"), "energy": ("energy_sum",)}  # fmt: skip
 
 
 def init(problem, settings) -> State:
     """eps0 = ``hmc_step``; the mass matrix is built when the kernel's phase starts."""
-    return State(np.full(1, float(settings.hmc_step)), np.zeros(1, np.int64), np.zeros((0, 0)), np.zeros((0, 0)))
+    return State(np.full(1, float(settings.hmc_step)), np.zeros(1, np.int64), np.zeros((0, 0)), np.zeros((0, 0)),
+                 np.zeros(5))  # fmt: skip
+
+
+def tuning(settings, state: State) -> dict:
+    """What the diagnostics check of this kernel (:func:`depi.diagnostics.kernel_warnings`)."""
+    return {"initial_step": float(settings.hmc_step), "target_accept": float(settings.hmc_target_accept),
+            "step": float(state.step[0]), "energy": np.asarray(state.energy, dtype=float)}  # fmt: skip
 
 
 def transition_seconds(settings, sites: int) -> float:
@@ -179,13 +191,15 @@ def energy_gradient(z, work, target, gz):
     return a0
 
 
-def hmc_workspace(m1, D, K, R):
+def hmc_workspace(m1, D, K, R, band):
     """Scratch arrays of a gradient kernel: (path, params, Fc, g, dx, dp, gpath, gparams,
-    z, zc, gz, gc, p, v) and the current A0 in a (1,) array."""
+    z, zc, gz, gc, p, v), a (2,) array: the current A0, and the energy H at the end of
+    the last transition; then the mass matrix factor's two solve layouts made from
+    ``band`` (:mod:`depi.kernels.banded`)."""
     S = m1 * D + K
     return (np.empty((m1, D)), np.empty(K), np.empty((m1, D)), np.empty((m1 - 1, D)), np.empty(R), np.empty(K),
             np.empty((m1, D)), np.empty(K), np.empty(S), np.empty(S), np.empty(S), np.empty(S), np.empty(S),
-            np.empty(S), np.empty(1))  # fmt: skip
+            np.empty(S), np.empty(2), columns(band), rows_forward(band))  # fmt: skip
 
 
 @inline
@@ -212,8 +226,9 @@ def hmc_transition(path, params, state, target, n_leap, jitter, rng, work):
     N = m1 * D
     S = N + K
     lo, hi = target.lo, target.hi
-    band, border = state.band, state.border
+    border = state.border
     z, zc, gz, gc, p, v, a_cur = work[8], work[9], work[10], work[11], work[12], work[13], work[14]
+    cols, rowf = work[15], work[16]
     eps = state.step[0] * (1.0 + jitter * (2.0 * rng.random() - 1.0))
     kinetic0 = 0.0
     for i in range(S):
@@ -222,7 +237,7 @@ def hmc_transition(path, params, state, target, n_leap, jitter, rng, work):
     for i in range(S):
         z[i] = zc[i]
         v[i] = gc[i]
-    solve_lower(band, border, v)
+    solve_lower(cols, border, v)
     for i in range(S):
         p[i] -= 0.5 * eps * v[i]
     a_new = a_cur[0]
@@ -230,7 +245,7 @@ def hmc_transition(path, params, state, target, n_leap, jitter, rng, work):
     for step_i in range(n_leap):
         for i in range(S):
             v[i] = p[i]
-        solve_upper(band, border, v)
+        solve_upper(rowf, border, v)
         for i in range(S):
             z[i] += eps * v[i]
         for k in range(K):
@@ -241,19 +256,22 @@ def hmc_transition(path, params, state, target, n_leap, jitter, rng, work):
         a_new = energy_gradient(z, work, target, gz)
         for i in range(S):
             v[i] = gz[i]
-        solve_lower(band, border, v)
+        solve_lower(cols, border, v)
         h = eps if step_i < n_leap - 1 else 0.5 * eps
         for i in range(S):
             p[i] -= h * v[i]
     accepted = False
+    h_end = a_cur[0] + 0.5 * kinetic0
     if inside:
         kinetic1 = 0.0
         for i in range(S):
             kinetic1 += p[i] * p[i]
-        dH = (a_new + 0.5 * kinetic1) - (a_cur[0] + 0.5 * kinetic0)
+        dH = (a_new + 0.5 * kinetic1) - h_end
         u = rng.random()
         if dH <= 0.0 or u < np.exp(-dH):  # a NaN dH fails both tests: rejected
             accepted = True
+            h_end = a_new + 0.5 * kinetic1
+    a_cur[1] = h_end
     if accepted:
         a_cur[0] = a_new
         for i in range(S):
@@ -278,23 +296,40 @@ def hmc_adapt(state, sched, s, accepted):
             state.accepted[0] = 0
 
 
+@inline
+def hmc_energy(state, rec, s, h):
+    """While recording (transition s from ``rec.record_from`` on): add the energy h of
+    transition s to the running sums in ``state.energy`` (Welford for the variance)."""
+    if s >= rec.record_from:
+        e = state.energy
+        n = e[0] + 1.0
+        if n > 1.0:
+            e[2] += (h - e[1]) ** 2
+        delta = h - e[3]
+        e[3] += delta / n
+        e[4] += delta * (h - e[3])
+        e[1] = h
+        e[0] = n
+
+
 def hmc_run(path, params, state, target, sched, n_leap, jitter, rng, s0, n_iter, rec):
     """Transitions s0 .. s0 + n_iter - 1, recorded: ``path``, ``params``, ``state`` and
     ``rec`` in place."""
     m1, D = path.shape
-    work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1])
+    work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band)
     hmc_start(path, params, target, work)
     for s in range(s0, s0 + n_iter):
         accepted = hmc_transition(path, params, state, target, n_leap, jitter, rng, work)
         count_whole_move(rec.acc_window, accepted)
         hmc_adapt(state, sched, s, accepted)
+        hmc_energy(state, rec, s, work[14][1])
         record_step(rec, s, 1.0, path, params, target, work[2], work[3], False)
 
 
 def hmc_advance(path, params, state, target, sched, n_leap, jitter, rng, n_iter):
     """``n_iter`` transitions, not recorded (numbered from 0 for the adaptation)."""
     m1, D = path.shape
-    work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1])
+    work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band)
     hmc_start(path, params, target, work)
     for s in range(n_iter):
         accepted = hmc_transition(path, params, state, target, n_leap, jitter, rng, work)

@@ -16,7 +16,18 @@ checkpoint. A transition costs one gradient where HMC's costs ``hmc_leapfrog``; 
 diffusive moves need more of them for the same distance.
 """
 
-from depi.kernels.hmc import DIMS, State, hmc_adapt, hmc_start, hmc_transition, hmc_workspace, init, schedule
+from depi.kernels.hmc import (
+    DIMS,
+    State,
+    hmc_adapt,
+    hmc_energy,
+    hmc_start,
+    hmc_transition,
+    hmc_workspace,
+    init,
+    schedule,
+    tuning,
+)
 from depi.kernels.record import count_whole_move, record_step
 
 NAME = "mala"
@@ -26,7 +37,8 @@ PRECONDITIONED = True
 #: the HMC kernel's cost per step.
 NS_PER_SITE_STEP = 80.0
 
-__all__ = ["DIMS", "NAME", "NS_PER_SITE_STEP", "PRECONDITIONED", "TEMPLATES", "State", "init", "run", "schedule", "transition_seconds"]
+__all__ = ["DIMS", "NAME", "NS_PER_SITE_STEP", "PRECONDITIONED", "TEMPLATES", "State", "init", "run", "schedule", "transition_seconds",
+           "tuning"]
 
 
 def transition_seconds(settings, sites: int) -> float:
@@ -42,10 +54,11 @@ def run(kernels, target, settings, sched, path, params, state, rng, s0, n, rec) 
 def mala_run(path, params, state, target, sched, jitter, rng, s0, n_iter, rec):
     """Transitions s0 .. s0 + n_iter - 1, recorded, in place."""
     m1, D = path.shape
-    work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1])
+    work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band)
     hmc_start(path, params, target, work)
     for s in range(s0, s0 + n_iter):
         accepted = hmc_transition(path, params, state, target, 1, jitter, rng, work)
         count_whole_move(rec.acc_window, accepted)
         hmc_adapt(state, sched, s, accepted)
+        hmc_energy(state, rec, s, work[14][1])
         record_step(rec, s, 1.0, path, params, target, work[2], work[3], False)

@@ -62,6 +62,13 @@ def init(problem, settings) -> State:
                  np.zeros(shape, np.int64), np.zeros(K, np.int64))  # fmt: skip
 
 
+def tuning(settings, state: State) -> dict:
+    """What the diagnostics check of this kernel: the acceptance target only (each site's
+    step follows its own posterior width, so a small one is no collapse; no Hamiltonian)."""
+    return {"initial_step": float(settings.initial_step), "target_accept": float(settings.target_accept),
+            "step": None, "energy": None}  # fmt: skip
+
+
 def transition_seconds(settings, sites: int) -> float:
     """Runtime estimate of one sweep over ``sites`` path values."""
     return sites * NS_PER_SITE_STEP * 1e-9
