@@ -34,6 +34,9 @@ BURNINS = ("paper", "relax")
 #: Runtime estimate of one beta step of a seeding relaxation per path value (about 0.2 s
 #: at 1,620 values, a generous budget: ``benchmarks/bench_seeding.py`` measures less).
 RELAX_SECONDS_PER_SITE_STEP = 0.2 / 1620
+#: ... and of the Gauss-Newton factor each rung makes: about N (2D)^2 multiply-adds
+#: (banded Cholesky, not vectorised: about 1 ns each).
+FACTOR_SECONDS_PER_MAC = 1e-9
 
 
 @dataclass(frozen=True)
@@ -181,16 +184,21 @@ class SamplerSettings:
         return -(-r1 // stride) - (-(-r0 // stride))
 
 
-def estimated_seconds(settings: SamplerSettings, sites: int, start: int, stop: int) -> float:
-    """Runtime estimate of sweeps [start, stop) of a chain over ``sites`` path values
-    (plus the seeding relaxations when start is 0), from each kernel's rate."""
+def estimated_seconds(settings: SamplerSettings, sites: int, start: int, stop: int, D: int) -> float:
+    """Runtime estimate of sweeps [start, stop) of a chain over ``sites`` path values of
+    D components (plus the seeding relaxations when start is 0), from each kernel's rate;
+    a seeding rung costs at least its ``relax_transitions`` tempered HMC transitions and
+    its Gauss-Newton factor."""
     seconds = 0.0
     for p in phases(settings):
         end = stop if p.stop is None else min(stop, p.stop)
         n = max(0, end - max(start, p.start))
-        seconds += n * KERNELS[p.kernel].transition_seconds(settings, sites)
+        seconds += n * KERNELS[p.kernel].transition_seconds(settings, sites, D)
     if start == 0 and settings.burnin == "relax":
-        seconds += settings.relax_starts * settings.relax_ladder * sites * RELAX_SECONDS_PER_SITE_STEP
+        rung = max(sites * RELAX_SECONDS_PER_SITE_STEP,
+                   settings.relax_transitions * KERNELS["hmc"].transition_seconds(settings, sites, D)
+                   + sites * (2 * D) ** 2 * FACTOR_SECONDS_PER_MAC)  # fmt: skip
+        seconds += settings.relax_starts * settings.relax_ladder * rung
     return seconds
 
 

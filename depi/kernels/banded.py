@@ -147,10 +147,15 @@ def solve_lower(cols, border, v):
     N = cols.shape[0]
     K = border.shape[1]
     band_solve_lower(cols, v[:N])
+    # v_params -= W^T v_path, one pass over W's rows (contiguous), each sum in row order.
+    vp = v[N : N + K]
+    for i in range(N):
+        x = v[i]
+        wi = border[i, :K]
+        for k in range(K):
+            vp[k] -= wi[k] * x
     for k in range(K):
         s = v[N + k]
-        for i in range(N):
-            s -= border[i, k] * v[i]
         for j in range(k):
             s -= border[N + k, j] * v[N + j]
         v[N + k] = s / border[N + k, k]

@@ -51,8 +51,11 @@ TEMPLATES = ("gauss_newton", "energy_gradient", "hmc_workspace", "hmc_start", "h
              "hmc_energy", "hmc_run", "hmc_advance")  # fmt: skip
 PRECONDITIONED = True
 #: Runtime estimate (workflow/rules/common.smk): ns per path value and leapfrog step,
-#: from an idle ``benchmarks/bench_ess.py`` (commit 1255bea); times ``hmc_leapfrog``.
-NS_PER_SITE_STEP = 80.0
+#: plus ns per band entry (2D per value: the two triangular solves, memory-bound once the
+#: factor outgrows the caches), from ``benchmarks/bench_scaling.py`` (D = 20: 67 ns per
+#: value and step, D = 100: 450, D = 200: 1,000, at m = 80); times ``hmc_leapfrog``.
+NS_PER_SITE_STEP = 60.0
+NS_PER_BAND_ENTRY = 2.6
 
 
 class State(NamedTuple):
@@ -81,9 +84,14 @@ def tuning(settings, state: State) -> dict:
             "step": float(state.step[0]), "energy": np.asarray(state.energy, dtype=float)}  # fmt: skip
 
 
-def transition_seconds(settings, sites: int) -> float:
-    """Runtime estimate of one transition over ``sites`` path values."""
-    return sites * settings.hmc_leapfrog * NS_PER_SITE_STEP * 1e-9
+def leapfrog_seconds(sites: int, D: int) -> float:
+    """Runtime estimate of one leapfrog step over ``sites`` path values of D components."""
+    return sites * (NS_PER_SITE_STEP + NS_PER_BAND_ENTRY * 2 * D) * 1e-9
+
+
+def transition_seconds(settings, sites: int, D: int) -> float:
+    """Runtime estimate of one transition over ``sites`` path values of D components."""
+    return settings.hmc_leapfrog * leapfrog_seconds(sites, D)
 
 
 def schedule(settings, phase) -> Schedule:

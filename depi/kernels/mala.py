@@ -16,6 +16,7 @@ checkpoint. A transition costs one gradient where HMC's costs ``hmc_leapfrog``; 
 diffusive moves need more of them for the same distance.
 """
 
+from depi.kernels import hmc
 from depi.kernels.hmc import (
     DIMS,
     State,
@@ -34,16 +35,16 @@ NAME = "mala"
 TEMPLATES = ("mala_run",)
 PRECONDITIONED = True
 #: Runtime estimate (workflow/rules/common.smk): one leapfrog step per transition at
-#: the HMC kernel's cost per step.
-NS_PER_SITE_STEP = 80.0
+#: the HMC kernel's cost per step (:func:`depi.kernels.hmc.leapfrog_seconds`).
+NS_PER_SITE_STEP = hmc.NS_PER_SITE_STEP
 
 __all__ = ["DIMS", "NAME", "NS_PER_SITE_STEP", "PRECONDITIONED", "TEMPLATES", "State", "init", "run", "schedule", "transition_seconds",
            "tuning"]
 
 
-def transition_seconds(settings, sites: int) -> float:
+def transition_seconds(settings, sites: int, D: int) -> float:
     """Runtime estimate of one transition (one leapfrog step) over ``sites`` path values."""
-    return sites * NS_PER_SITE_STEP * 1e-9
+    return hmc.leapfrog_seconds(sites, D)
 
 
 def run(kernels, target, settings, sched, path, params, state, rng, s0, n, rec) -> None:

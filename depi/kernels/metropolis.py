@@ -69,8 +69,8 @@ def tuning(settings, state: State) -> dict:
             "step": None, "energy": None}  # fmt: skip
 
 
-def transition_seconds(settings, sites: int) -> float:
-    """Runtime estimate of one sweep over ``sites`` path values."""
+def transition_seconds(settings, sites: int, D: int) -> float:
+    """Runtime estimate of one sweep over ``sites`` path values (linear in them, whatever D)."""
     return sites * NS_PER_SITE_STEP * 1e-9
 
 

@@ -185,5 +185,5 @@ def chunk_range(k):
 def sampling_minutes(start, stop, safety=3.0):
     """Runtime estimate of sweeps [start, stop) of a chain, from each phase's kernel's
     rate (depi.schedule.estimated_seconds), with a safety factor."""
-    seconds = estimated_seconds(CFG.sampler, (CFG.m + 1) * CFG.model.D, start, stop)
+    seconds = estimated_seconds(CFG.sampler, (CFG.m + 1) * CFG.model.D, start, stop, CFG.model.D)
     return max(5, int(safety * seconds / 60) + 5)
