@@ -28,8 +28,11 @@ Samplers (run lengths times ``--scale``):
   chain is ``mcmc.warmup(..., collect_warmup=True)`` then ``mcmc.run(...)``, which is
   what ``mcmc.run`` alone does in one loop; split so that the leapfrog steps of the
   warm-up are counted too (``mcmc.get_extra_fields()["num_steps"]`` after each).
-- ``nuts_dense``: the same with ``NUTS(..., dense_mass=True)`` and ``--dense-warmup``
-  (1,000) warm-up draws, so that its mass matrix adapts.
+- ``nuts_dense``: the same with ``NUTS(..., dense_mass=True)``, ``--dense-warmup`` (1,000)
+  warm-up and ``--dense-draws`` (4,000) draws. It is run once, not twice: its time is
+  that run's minus its XLA compile events (jax.monitoring), as one dense run can take
+  hours here (on the paper's posterior 2.8 s per draw during warm-up, 1,023 leapfrog
+  steps each).
 - ``metropolis`` (paper only): depi's single-site Metropolis, 20,000 adapting sweeps at
   beta = 1, then 800,000 recorded sweeps, every 50th kept.
 - ``mala`` (paper only): depi's preconditioned MALA with HMC's settings and start,
@@ -65,7 +68,8 @@ Metropolis and HMC must agree within Monte Carlo error: |difference| / sqrt(MCSE
 MCSE_2^2) below ``--z`` (default 4.5: with 1,621 values, a false alarm about 1% of the
 time) for all values. The script exits with status 1 when they do not.
 
-    python benchmarks/bench_ess.py [--experiment paper] [--scale 1.0] [--no-nuts] [--no-dense] [--z 4.5]
+    python benchmarks/bench_ess.py [--experiment paper] [--scale 1.0] [--no-nuts] [--no-dense]
+        [--dense-warmup 1000] [--dense-draws 4000] [--z 4.5]
 
 Needs NumPyro and JAX for the NUTS rows (``pip install -e '.[bench]'`` from the repository
 root). Output: one line per sampler with all its figures, then the ratios, then
@@ -185,7 +189,7 @@ def jax_potential(problem):
     return potential
 
 
-def run_nuts(problem, start, warmup, draws, seed=0, dense=False):
+def run_nuts(problem, start, warmup, draws, seed=0, dense=False, compile_first=True):
     """NumPyro NUTS at its defaults from ``start``; see the module docstring for the timing."""
     import jax
 
@@ -194,11 +198,12 @@ def run_nuts(problem, start, warmup, draws, seed=0, dense=False):
     from numpyro.infer import MCMC, NUTS
 
     numpyro.enable_x64()
-    compiles = [0]
+    compiles = [0, 0.0]
 
     def count(event, duration, **kwargs):
         if event == "/jax/core/compile/backend_compile_duration":
             compiles[0] += 1
+            compiles[1] += duration
 
     jax.monitoring.register_event_duration_secs_listener(count)
 
@@ -224,14 +229,20 @@ def run_nuts(problem, start, warmup, draws, seed=0, dense=False):
         jax.block_until_ready(mcmc.get_samples())
         return warm_steps
 
-    t0 = time.perf_counter()
-    chain()  # compiles
-    compile_run = time.perf_counter() - t0
-    n0 = compiles[0]
+    if compile_first:
+        t0 = time.perf_counter()
+        chain()  # compiles
+        compile_run = time.perf_counter() - t0
+    else:
+        compile_run = None
+    n0, c_sec0 = compiles
     t0, c0 = time.perf_counter(), time.process_time()
     warm_steps = chain()
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     timed_compiles = compiles[0] - n0
+    if not compile_first:  # compilation inside the timed run: its compile events subtracted
+        seconds -= compiles[1] - c_sec0
+        cpu -= compiles[1] - c_sec0
     samples, extra = mcmc.get_samples(), mcmc.get_extra_fields()
     steps = np.asarray(extra["num_steps"])
     return {"path": np.asarray(samples["x"]), "params": np.asarray(samples["p"]), "seconds": seconds, "cpu": cpu,
@@ -284,6 +295,8 @@ def main(argv=None):
     ap.add_argument("--no-nuts", action="store_true", help="skip both NUTS rows")
     ap.add_argument("--no-dense", action="store_true", help="skip NUTS with dense_mass=True")
     ap.add_argument("--dense-warmup", type=int, default=1000, help="warm-up of NUTS with dense_mass=True")
+    ap.add_argument("--dense-draws", type=int, default=4000, help="draws of NUTS with dense_mass=True")
+    ap.add_argument("--dense-only", action="store_true", help="only depi's kernel and NUTS with dense_mass=True")
     ap.add_argument("--z", type=float, default=4.5)
     args = ap.parse_args(argv)
     print(f"experiment {args.experiment}; load average at start: {' '.join(f'{v:.2f}' for v in os.getloadavg())}",
@@ -299,7 +312,7 @@ def main(argv=None):
 
     sc = args.scale
     results, stats = {}, {}
-    paper = args.experiment == "paper"
+    paper = args.experiment == "paper" and not args.dense_only
     if paper:
         met = SamplerSettings(kernel="metropolis", burnin="paper", anneal_sweeps=0, settle_sweeps=int(20_000 * sc),
                               thin=50, trace_stride=100)  # fmt: skip
@@ -336,9 +349,12 @@ def main(argv=None):
         except ImportError as exc:
             print(f"nuts: skipped, NumPyro not importable ({exc})")
         else:
-            runs = [("nuts", False, 500)] + ([] if args.no_dense else [("nuts_dense", True, args.dense_warmup)])
-            for name, dense, warmup in runs:
-                r = run_nuts(problem, start, warmup=warmup, draws=int(4_000 * sc), dense=dense)
+            runs = [] if args.dense_only else [("nuts", False, 500, int(4_000 * sc))]
+            if not args.no_dense:
+                runs.append(("nuts_dense", True, args.dense_warmup, args.dense_draws))
+            for name, dense, warmup, draws in runs:
+                # Dense: one run, its compile events subtracted (running it twice would double hours).
+                r = run_nuts(problem, start, warmup=warmup, draws=draws, dense=dense, compile_first=not dense)
                 stats[name] = ess_and_mcse(r["path"], r["params"])
                 results[name] = row(stats[name], r["seconds"], r["cpu"], r["leapfrog"], accept=r["accept"],
                                     leapfrog=r["leapfrog"], warmup=warmup, warmup_leapfrog=r["warmup_leapfrog"],

@@ -9,8 +9,9 @@ the same observed fraction and pattern: components a with a mod 5 in {0, 3} (the
 - the start: the minimum of A0 relaxed by L-BFGS-B from the truth (the right basin);
 - one chain of depi's default kernel (config.yaml's HMC settings: Gauss-Newton mass
   matrix at the start, 8 leapfrog steps, the step adapted during ``--warmup`` transitions,
-  then ``--record`` recorded transitions, every one kept), timed without compilation
-  (wall and CPU seconds, mass matrix included);
+  then ``--record`` recorded transitions, every one kept; fewer where a transition is so
+  slow that they would take more than ``--cell-seconds``, at least 200), timed without
+  compilation (wall and CPU seconds, mass matrix and warm-up included);
 - the figures: seconds per transition, bulk ESS of the worst path value (arviz) per
   second, and CPU seconds per effective sample of the worst value;
 - the seeding time: one annealed relaxation of the default seeding (``relax_ladder`` x
@@ -25,6 +26,7 @@ includes that, as a user would see it. The figure (``--figure``) plots cost agai
 per D and against D per m on log-log axes with the fitted slopes.
 
     python benchmarks/bench_scaling.py [--D 20 40 100 200] [--m 80 320 1280] [--record 1000]
+        [--cell-seconds 120] [--cells-from earlier.log] [--figure docs/scaling.png]
 
 The last line of output is one JSON object: ``cost_exponent_m``, ``cost_exponent_D``,
 ``cells`` (one record per cell) and the settings.
@@ -60,7 +62,7 @@ def cell_config(D: int, m: int):
     return config.from_dict(raw)
 
 
-def run_cell(D: int, m: int, warmup: int, record: int, seed_max: int) -> dict:
+def run_cell(D: int, m: int, warmup: int, record: int, seed_max: int, budget: float) -> dict:
     cfg = cell_config(D, m)
     data = twin_data(cfg, m_pred=0)
     problem = make_problem(cfg, data)
@@ -75,7 +77,11 @@ def run_cell(D: int, m: int, warmup: int, record: int, seed_max: int) -> dict:
     compile_state = state.copy()
     sample(problem, dataclasses.replace(settings, hmc_warmup=1), compile_state, 2)  # compile
     w, c = time.perf_counter(), time.process_time()
-    trace = sample(problem, settings, state, warmup + record)
+    warm = sample(problem, settings, state, warmup)
+    per = (time.perf_counter() - w) / warmup
+    if budget > 0:  # fewer recorded transitions where they are slow, at least 200
+        record = int(min(record, max(200, budget / per)))
+    trace = sample(problem, settings, state, record)
     wall, cpu = time.perf_counter() - w, time.process_time() - c
     n = trace.sample_sweep.size
     x = np.concatenate([trace.samples_path.reshape(n, -1), trace.samples_params], axis=1)[None]
@@ -88,11 +94,12 @@ def run_cell(D: int, m: int, warmup: int, record: int, seed_max: int) -> dict:
         seed_by_relaxation(problem, s1, np.random.default_rng(0))
         seeding = time.perf_counter() - t0
     rec = trace.trace_sweep >= warmup
-    out = {"D": D, "m": m, "values": (m + 1) * D + problem.K, "transitions": warmup + record,
+    out = {"D": D, "m": m, "values": (m + 1) * D + problem.K, "transitions": warmup + record, "recorded": record,
            "seconds": wall, "cpu_seconds": cpu, "seconds_per_transition": wall / (warmup + record),
            "ess_worst": worst, "ess_params": float(ess[-problem.K:].min()), "ess_per_s_worst": worst / wall,
            "cpu_s_per_ess_worst": cpu / worst, "step": float(state.kernels["hmc"].step[0]),
-           "accept": float(np.nanmean(trace.accept[rec, 0])), "relax_seconds": relax_s,
+           "accept": float(np.nanmean(trace.accept[rec, 0])), "warmup_accept": float(np.nanmean(warm.accept[:, 0])),
+           "relax_seconds": relax_s,
            "seeding_seconds_per_relaxation": seeding}  # fmt: skip
     print("cell", json.dumps(out), flush=True)
     return out
@@ -135,10 +142,25 @@ def main(argv=None) -> int:
     ap.add_argument("--warmup", type=int, default=200)
     ap.add_argument("--record", type=int, default=1000)
     ap.add_argument("--seed-max", type=int, default=30_000, help="seeding measured up to this many path values")
+    ap.add_argument("--cell-seconds", type=float, default=120.0,
+                    help="recorded transitions per cell cut to about this many seconds (at least 200; 0: no cut)")
     ap.add_argument("--figure", type=Path, default=None, help="write the log-log figure here (PNG)")
+    ap.add_argument("--cells-from", type=Path, default=None,
+                    help="reuse the cells of an earlier run's output (its 'cell' lines), run only the others")
+    ap.add_argument("--skip", nargs="*", default=[], metavar="D,m", help="cells not to run (e.g. 200,1280)")
     args = ap.parse_args(argv)
+    skip = {tuple(int(v) for v in c.split(",")) for c in args.skip}
     print(f"load average at start: {' '.join(f'{v:.2f}' for v in os.getloadavg())}", flush=True)
-    cells = [run_cell(D, m, args.warmup, args.record, args.seed_max) for m in args.m for D in args.D]
+    done = {}
+    if args.cells_from:
+        for line in args.cells_from.read_text().splitlines():
+            if line.startswith("cell "):
+                c = json.loads(line[5:])
+                done[(c["D"], c["m"])] = c
+                print(line, flush=True)
+    cells = [done.get((D, m)) or run_cell(D, m, args.warmup, args.record, args.seed_max, args.cell_seconds)
+             for m in args.m for D in args.D if (D, m) not in skip]  # fmt: skip
+    print(json.dumps({"skipped": sorted(skip)}), flush=True)
     a, b = fit(cells)
     if args.figure:
         figure(cells, a, b, args.figure)
