@@ -52,10 +52,7 @@ def profile(tmp_path: Path) -> Path:
 
 
 def run(workdir, config, *extra, env=None, check=True):
-    """Snakemake on ``config`` in ``workdir``; through the Slurm profile (``env`` given),
-    with the plugin's status polling capped (:mod:`slurm_snakemake`)."""
-    entry = [str(Path(__file__).with_name("slurm_snakemake.py"))] if env is not None else ["-m", "snakemake"]
-    cmd = [sys.executable, *entry, "--snakefile", str(ROOT / "Snakefile"), "--directory", str(workdir),
+    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"), "--directory", str(workdir),
            "--workflow-profile", str(ROOT / "workflow/profiles/default"), "--configfile", str(config), *extra]  # fmt: skip
     t0 = time.perf_counter()
     out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=env)
