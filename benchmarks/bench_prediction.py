@@ -100,7 +100,7 @@ def run_depi(problem, base, args):
     return np.stack(draws), chains, warnings, starts
 
 
-def jax_theta_potential(problem, n0, newton):
+def jax_theta_potential(problem, n0, newton, unroll=1):
     """-log density of theta = (head, f, w) in jax.numpy, and the map theta -> (X, L)."""
     import jax
     import jax.numpy as jnp
@@ -118,17 +118,14 @@ def jax_theta_potential(problem, n0, newton):
         def step(x, inp):
             wn, un, un1 = inp
             rhs = x + hdt * F(x, p, un) + wn
-
-            def newton_step(_, yv):
+            yv = rhs + hdt * F(x, p, un)  # explicit predictor, then Newton (unrolled)
+            for _ in range(newton):
                 J = jax.jacfwd(lambda z: F(z, p, un1))(yv)
-                r = yv - hdt * F(yv, p, un1) - rhs
-                return yv - jnp.linalg.solve(eye - hdt * J, r)
-
-            yv = jax.lax.fori_loop(0, newton, newton_step, rhs + hdt * F(x, p, un))
+                yv = yv - jnp.linalg.solve(eye - hdt * J, yv - hdt * F(yv, p, un1) - rhs)
             J = jax.jacfwd(lambda z: F(z, p, un1))(yv)
             return yv, (yv, jnp.linalg.slogdet(eye - hdt * J)[1])
 
-        _, (rows, logdets) = jax.lax.scan(step, x_n0, (w, u[n0:-1], u[n0 + 1 :]))
+        _, (rows, logdets) = jax.lax.scan(step, x_n0, (w, u[n0:-1], u[n0 + 1 :]), unroll=unroll)
         return rows, jnp.sum(logdets)
 
     def unpack(theta):
@@ -147,6 +144,30 @@ def jax_theta_potential(problem, n0, newton):
     return potential, unpack
 
 
+def whitening(potential, theta, floor):
+    """(M, eigenvalues) with (head, p) = v0 + M z: M = Q diag(|lambda|)^(-1/2) from the
+    eigendecomposition of the exact Hessian of the JAX potential over (head, p) at the
+    start ``theta`` (``jax.hessian``), the eigenvalues' magnitudes clipped below at
+    ``floor`` times the largest (the start need not be a minimum of the whole potential:
+    an indefinite direction keeps its scale). The tail's residuals w are left as they are:
+    in them the posterior is close to independent N(0, 1/Rf) already. A fixed linear
+    change of variables, so the density of z is the same target (constant Jacobian); it
+    only makes NUTS's diagonal mass matrix enough. Nothing of depi's metric is used."""
+    import jax
+    import jax.numpy as jnp
+
+    shape = theta["head"].shape
+
+    def flat(v):
+        return potential({"head": v[:-theta["p"].size].reshape(shape), "p": v[-theta["p"].size:], "w": theta["w"]})
+
+    v0 = jnp.concatenate([theta["head"].ravel(), theta["p"]])
+    H = np.asarray(jax.jit(jax.hessian(flat))(v0))
+    lam, Q = np.linalg.eigh(0.5 * (H + H.T))
+    clipped = np.maximum(np.abs(lam), floor * np.abs(lam).max())
+    return Q / np.sqrt(clipped), lam
+
+
 def run_reference(problem, n0, starts, args):
     import jax
 
@@ -160,26 +181,44 @@ def run_reference(problem, n0, starts, args):
         raise SystemExit("the reference is written for the Gaussian measurement term")
     potential, unpack = jax_theta_potential(problem, n0, args.newton)
     k = problem.model.kernels
+    D, K, nt = problem.D, problem.K, problem.m - n0
     draws, stats = [], []
     for c in range(args.nuts_chains):
         path, params = starts[c % len(starts)]
-        w = np.empty((problem.m - n0, problem.D))
+        w = np.empty((nt, D))
         k.tail_residuals(path, params, problem.target, n0, w)
         theta = {"head": jnp.asarray(path[: n0 + 1]), "p": jnp.asarray(params), "w": jnp.asarray(w)}
         X, _, L = unpack(theta)
-        ws = k.tail_workspace(problem.D, problem.target.reads.shape[1], problem.K)
+        ws = k.tail_workspace(D, problem.target.reads.shape[1], K)
         L_depi = k.tail_logdet(path, params, problem.target, n0, ws)
         assert np.max(np.abs(np.asarray(X) - path)) < 1e-9, "the JAX tail does not reproduce the path"
         assert abs(float(L) - L_depi) < 1e-9 * max(1.0, abs(L_depi)), (float(L), L_depi)
         u0 = float(potential(theta))
         assert abs(u0 - (problem.action(path, params) + L_depi)) < 1e-9 * u0, u0
-        mcmc = MCMC(NUTS(potential_fn=potential), num_warmup=args.nuts_warmup, num_samples=args.nuts_draws,
+        to_theta, init, fn = (lambda t: t), theta, potential
+        if args.whiten:
+            t0 = time.perf_counter()
+            M, lam = whitening(potential, theta, args.floor)
+            v0, Mj = jnp.concatenate([theta["head"].ravel(), theta["p"]]), jnp.asarray(M)
+
+            def to_theta(z, v0=v0, Mj=Mj):
+                v = v0 + Mj @ z["u"]
+                return {"head": v[:-K].reshape(n0 + 1, D), "p": v[-K:], "w": z["w"]}
+
+            def fn(z, to_theta=to_theta):
+                return potential(to_theta(z))
+
+            init = {"u": jnp.zeros(v0.size), "w": theta["w"]}
+            print(f"reference chain {c}: Hessian over (head, p) at the start, eigenvalues {lam.min():.3g} .. "
+                  f"{lam.max():.3g} ({int((lam < 0).sum())} negative), {time.perf_counter() - t0:.1f} s",
+                  flush=True)  # fmt: skip
+        mcmc = MCMC(NUTS(potential_fn=fn), num_warmup=args.nuts_warmup, num_samples=args.nuts_draws,
                     num_chains=1, progress_bar=False)  # fmt: skip
         t0 = time.perf_counter()
-        mcmc.run(jax.random.PRNGKey(c), init_params=theta, extra_fields=("num_steps", "diverging"))
+        mcmc.run(jax.random.PRNGKey(c), init_params=init, extra_fields=("num_steps", "diverging"))
+        jax.block_until_ready(mcmc.get_samples())  # run() returns before JAX has computed them
         seconds = time.perf_counter() - t0
-        smp = mcmc.get_samples()
-        Xs, ps, _ = jax.vmap(unpack)(smp)
+        Xs, ps, _ = jax.jit(jax.vmap(lambda z, to_theta=to_theta: unpack(to_theta(z))))(mcmc.get_samples())
         draws.append(np.concatenate([np.asarray(Xs).reshape(args.nuts_draws, -1), np.asarray(ps)], axis=1))
         ex = mcmc.get_extra_fields()
         stats.append({"seconds": seconds, "steps_per_draw": float(np.asarray(ex["num_steps"]).mean()),
@@ -196,7 +235,10 @@ def main(argv=None) -> int:
     ap.add_argument("--nuts-chains", type=int, default=2)
     ap.add_argument("--nuts-warmup", type=int, default=1000)
     ap.add_argument("--nuts-draws", type=int, default=2000)
-    ap.add_argument("--newton", type=int, default=12, help="Newton steps per tail row in the JAX reference")
+    ap.add_argument("--newton", type=int, default=4, help="Newton steps per tail row in the JAX reference")
+    ap.add_argument("--no-whiten", dest="whiten", action="store_false",
+                    help="NUTS on theta itself (its diagonal adaptation alone: tree depth 10 throughout, measured)")
+    ap.add_argument("--floor", type=float, default=1e-8, help="Hessian eigenvalues clipped below floor x largest")
     ap.add_argument("--z", type=float, default=4.5)
     args = ap.parse_args(argv)
     cfg = config.load(ROOT / "config" / "prediction.yaml")

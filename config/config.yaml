@@ -44,6 +44,7 @@ sampler:
   hmc_jitter: 0.2
   hmc_adapt_every: 20
   hmc_target_accept: 0.8
+  hmc_trajectory: 2.4  # integration time: ceil(2.4 / eps0) leapfrog steps, however far eps0 adapts (README: Scaling)
   beta0: 0.01
   # Used by burnin: paper / kernel: metropolis only:
   anneal_sweeps: 200000

@@ -107,6 +107,12 @@ class SamplerSettings:
         ``hmc_adapt_every`` towards acceptance ``hmc_target_accept``.
     hmc_leapfrog, hmc_step, hmc_jitter : int, float, float
         Leapfrog steps per transition, initial step, relative jitter of the step.
+    hmc_trajectory : float
+        With a value > 0, the integration time of an HMC transition after burn-in: its
+        leapfrog steps are ceil(hmc_trajectory / eps0) for the adapted step eps0 (fixed
+        while recording), in place of ``hmc_leapfrog``, so that a longer window or more
+        components, which adapt eps0 down, do not shorten the trajectories. 0:
+        ``hmc_leapfrog`` steps. The seeding's tempered transitions use ``hmc_leapfrog``.
     """
 
     beta0: float = 0.01
@@ -132,6 +138,7 @@ class SamplerSettings:
     hmc_jitter: float = 0.2
     hmc_adapt_every: int = 20
     hmc_target_accept: float = 0.8
+    hmc_trajectory: float = 0.0
 
     def __post_init__(self):
         if not isinstance(self.kernel, str) or self.kernel not in KERNELS:
@@ -148,6 +155,8 @@ class SamplerSettings:
             raise ValueError(f"hmc_target_accept: must be in (0, 1), got {self.hmc_target_accept!r}")
         if not (is_number(self.hmc_jitter) and 0.0 <= self.hmc_jitter < 1.0):
             raise ValueError(f"hmc_jitter: must be in [0, 1), got {self.hmc_jitter!r}")
+        if not (is_number(self.hmc_trajectory) and np.isfinite(self.hmc_trajectory) and self.hmc_trajectory >= 0.0):
+            raise ValueError(f"hmc_trajectory: must be a number >= 0, got {self.hmc_trajectory!r}")
         if not (is_number(self.beta0) and 0.0 < self.beta0 <= 1.0):
             raise ValueError(f"beta0: must be in (0, 1], got {self.beta0!r}")
         for name in ("anneal_sweeps", "settle_sweeps"):

@@ -18,10 +18,14 @@ KERNELS = [
     dict(kernel="metropolis", burnin="relax", relax_starts=2, relax_ladder=3, relax_transitions=0, settle_sweeps=450),
     dict(kernel="mala", burnin="paper", anneal_sweeps=200, settle_sweeps=100, hmc_warmup=150),
     dict(kernel="mala", burnin="relax", relax_starts=2, relax_ladder=3, relax_transitions=5, hmc_warmup=450),
+    # an integration time: the leapfrog count follows the step adapted across the chunks
+    dict(kernel="hmc", burnin="relax", relax_starts=2, relax_ladder=3, relax_transitions=5, hmc_warmup=450,
+         hmc_trajectory=0.9),
 ]
 
 
-@pytest.mark.parametrize("kernel", KERNELS, ids=lambda k: f"{k['kernel']}-{k['burnin']}-{k.get('relax_transitions')}")
+@pytest.mark.parametrize("kernel", KERNELS, ids=lambda k: f"{k['kernel']}-{k['burnin']}-{k.get('relax_transitions')}"
+                         + ("-T" if k.get("hmc_trajectory") else ""))
 def test_chunked_run_is_bit_identical(tmp_path, kernel):
     problem = random_problem("lorenz96", 8, 12, 21, measurement="lorentzian")
     cfg = SamplerSettings(adapt_every=25, thin=7, end_stride=3, trace_stride=11, hmc_adapt_every=10, **kernel)

@@ -85,6 +85,15 @@ def test_relax_burnin_with_a_gradient_kernel_warms_up(kernel):
     assert "towards acceptance 0.7" in page and "One transition counts as one sweep" in page
 
 
+def test_an_integration_time_is_worded_as_such_and_mala_keeps_one_step():
+    cfg = cfg_with(burnin="relax", kernel="hmc", hmc_leapfrog=6, hmc_trajectory=2.5)
+    page = rendered(frontpage.front_page(cfg, SUMMARY))
+    assert "Hamiltonian Monte Carlo, ceil(2.5 / eps0) leapfrog steps per transition (integration time 2.5)" in page
+    assert "with 50 HMC transitions at each (6 leapfrog steps" in page  # the seeding keeps hmc_leapfrog
+    page = rendered(frontpage.front_page(cfg_with(burnin="relax", kernel="mala", hmc_trajectory=2.5), SUMMARY))
+    assert "one leapfrog step), 1 leapfrog step per transition" in page and "ceil(" not in page
+
+
 def test_no_warm_up_phase_without_warm_up_transitions():
     page = rendered(frontpage.front_page(cfg_with(burnin="relax", kernel="hmc", hmc_warmup=0), SUMMARY))
     assert "Warm-up" not in page and "Recording: 6,000 hmc transitions" in page

@@ -21,6 +21,9 @@ KERNELS = {
     "metropolis": (dict(anneal_sweeps=0, settle_sweeps=5_000, thin=10, adapt_every=50), 200_000),
     "hmc": (dict(kernel="hmc", burnin="relax", relax_starts=2, hmc_warmup=1_000, hmc_leapfrog=4, thin=1), 20_000),
     "mala": (dict(kernel="mala", burnin="relax", relax_starts=2, hmc_warmup=1_000, thin=1), 20_000),
+    # config.yaml's HMC: an integration time, the leapfrog steps following the adapted step
+    "hmc_T": (dict(kernel="hmc", burnin="relax", relax_starts=2, hmc_warmup=1_000, hmc_trajectory=2.4, thin=1),
+              10_000),
 }
 
 
@@ -35,7 +38,8 @@ WEIGHTS = {"equal": (4.0, 4.0), "per-component": ((4.0, 1.0, 9.0, 2.5), (4.0, 16
 # component unobserved throughout makes this posterior so ill-conditioned, condition
 # number > 1e3, that single-site moves need far longer runs than a test can afford.)
 PATTERNS = {"even": 10, "tail": 6}
-CASES = [(k, w, "even") for k in sorted(KERNELS) for w in WEIGHTS] + [("hmc", w, "tail") for w in WEIGHTS]
+CASES = [(k, w, "even") for k in ("metropolis", "hmc", "mala") for w in WEIGHTS] + [("hmc", w, "tail") for w in WEIGHTS]
+CASES += [("hmc_T", "per-component", "even"), ("hmc_T", "equal", "tail")]
 
 
 @pytest.fixture(scope="module", params=CASES, ids="-".join)
@@ -72,7 +76,7 @@ def test_posterior_is_proper_and_recorded_everything(run):
     problem, moments, draws, mean, sd, record = run
     assert moments.count == CHAINS * record
     assert np.isfinite(sd).all() and (sd > 0).all()
-    assert draws.shape == (CHAINS, 20_000, 45)
+    assert draws.shape == (CHAINS, record, 45)
 
 
 def test_means_match_exact_posterior(run):

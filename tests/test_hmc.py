@@ -1,14 +1,16 @@
 """The HMC kernel's pieces against independent answers: the bordered band Cholesky factor
 and its solves against dense NumPy, the Gauss-Newton Hessian against finite differences
-of the exact gradient (exact for the linear model, close at a minimum for Lorenz96)."""
+of the exact gradient (exact for the linear model, close at a minimum for Lorenz96); the
+number of leapfrog steps an integration time gives."""
 
 import numpy as np
 import pytest
 from conftest import random_problem
 
 from depi.burnin import gauss_newton_factor
-from depi.kernels import banded
+from depi.kernels import banded, hmc
 from depi.relax import relax
+from depi.sampler import SamplerSettings, init_state, sample
 
 
 def dense_from_factor(band, border):
@@ -98,3 +100,32 @@ def test_gauss_newton_is_close_to_the_hessian_at_a_lorenz96_minimum():
     far = r.path + rng.normal(0, 1.0, size=r.path.shape)
     Hf = fd_hessian(problem, far, r.params)
     assert np.linalg.norm(gauss_newton_dense(problem, far, r.params) - Hf) / np.linalg.norm(Hf) > 0.02
+
+
+def test_an_integration_time_takes_ceil_of_it_over_the_adapted_step():
+    """hmc_trajectory T: a transition takes ceil(T / eps0) leapfrog steps for the current
+    eps0. Without adaptation (eps0 = hmc_step throughout) the chain is bit for bit the one
+    with that many fixed steps; with adaptation it is not, because the count follows eps0
+    (and the seeding's tempered transitions keep hmc_leapfrog, the same in both)."""
+    problem = random_problem("lorenz96", 8, 12, 3)
+    common = dict(kernel="hmc", burnin="paper", anneal_sweeps=40, settle_sweeps=20, thin=3, trace_stride=7,
+                  hmc_step=0.2)  # fmt: skip
+
+    def chain(**kw):
+        cfg = SamplerSettings(**{**common, **kw})
+        state = init_state(problem, cfg, 5)
+        return state, sample(problem, cfg, state, 300)
+
+    for T, steps in ((1.6, 8), (1.61, 9), (0.05, 1)):
+        (a, ta), (b, tb) = chain(hmc_warmup=0, hmc_trajectory=T), chain(hmc_warmup=0, hmc_leapfrog=steps)
+        for name in vars(ta):
+            np.testing.assert_array_equal(getattr(ta, name), getattr(tb, name), err_msg=f"T={T}: {name}")
+    # Adapting: the count follows eps0, so no fixed count reproduces the chain.
+    (a, ta), (b, tb) = chain(hmc_warmup=100, hmc_trajectory=1.6), chain(hmc_warmup=100, hmc_leapfrog=8)
+    eps0 = float(a.kernels["hmc"].step[0])
+    assert abs(eps0 - 0.2) > 0.01, eps0  # the warm-up moved the step
+    assert not np.array_equal(ta.samples_path, tb.samples_path)
+    steps = int(np.ceil(1.6 / eps0 - 1e-9))
+    assert hmc.leapfrog_steps(8, 1.6, eps0) == steps and hmc.leapfrog_steps(8, 0.0, eps0) == 8
+    assert hmc.transition_seconds(SamplerSettings(**common, hmc_trajectory=1.6), 100, 8) == pytest.approx(
+        8 * hmc.leapfrog_seconds(100, 8))

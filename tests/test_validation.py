@@ -87,6 +87,8 @@ def test_D_too_small():
         (dict(hmc_step=0.0), r"hmc_step: .*0\.0"),
         (dict(hmc_jitter=1.0), r"hmc_jitter: .*1\.0"),
         (dict(hmc_target_accept=0.0), r"hmc_target_accept: .*0\.0"),
+        (dict(hmc_trajectory=-1.0), r"hmc_trajectory: .*-1\.0"),
+        (dict(hmc_trajectory=float("inf")), r"hmc_trajectory: .*inf"),
     ],
 )
 def test_bad_settings(kwargs, match):

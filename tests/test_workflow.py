@@ -280,7 +280,8 @@ def check_front_page(page: str, cfg, summary: dict) -> None:
     assert f"Warm-up: {s.hmc_warmup:,} hmc transitions at beta = 1" in page
     assert f"Recording: {run.record_sweeps:,} hmc transitions per chain at beta = 1 in {run.chunks} chunks" in page
     assert f"every {s.thin}" in page and "(thin)" in page and f"the trace every {s.trace_stride}" in page
-    assert f"Hamiltonian Monte Carlo, {s.hmc_leapfrog} leapfrog steps per transition" in page
+    assert s.hmc_trajectory == 2.4  # config.yaml's integration time, which config/test.yaml inherits
+    assert "Hamiltonian Monte Carlo, ceil(2.4 / eps0) leapfrog steps per transition (integration time 2.4)" in page
     assert f"eps0 = {s.hmc_step:g} initially" in page and f"towards acceptance {s.hmc_target_accept:g}" in page
     # Not the paper's schedule, which this config does not run (the old text: "annealed over 200000 sweeps").
     assert "annealed over" not in page and "settled for" not in page and "Annealing" not in page

@@ -68,7 +68,7 @@ from depi.kernels.tail import (
 )
 
 NAME = "hmc"
-TEMPLATES = ("gauss_newton", "energy_gradient", "hmc_workspace", "hmc_start", "hmc_propose", "hmc_metropolis",
+TEMPLATES = ("gauss_newton", "energy_gradient", "hmc_workspace", "hmc_start", "leapfrog_steps", "hmc_propose", "hmc_metropolis",
              "hmc_diverging", "hmc_commit", "hmc_transition", "hmc_adapt", "hmc_energy", "hmc_run", "hmc_tail_run",
              "hmc_advance")  # fmt: skip
 PRECONDITIONED = True
@@ -110,16 +110,18 @@ def tuning(settings, state: State) -> dict:
 
 def describe(settings) -> str:
     """This kernel and its settings in a sentence (the report's front page, :mod:`depi.frontpage`)."""
-    return ("Hamiltonian Monte Carlo, " + gradient_settings(settings, settings.hmc_leapfrog)
+    return ("Hamiltonian Monte Carlo, " + gradient_settings(settings, settings.hmc_leapfrog, settings.hmc_trajectory)
             + "; where the window runs past the last observation, the mass matrix covers the rows up to it and the "
             "rows after it are sampled in their model-error coordinates (each transition: HMC on the rest with the "
             "tail's residuals fixed, then the residuals drawn afresh, both exact)")  # fmt: skip
 
 
-def gradient_settings(settings, leapfrog: int) -> str:
+def gradient_settings(settings, leapfrog: int, trajectory: float = 0.0) -> str:
     """The settings HMC and MALA share, as :func:`describe` words them."""
     method = {"lbfgs": "L-BFGS-B", "gn": "damped Gauss-Newton"}.get(settings.relax_method, settings.relax_method)
-    return (f"{leapfrog} leapfrog step{'s' if leapfrog != 1 else ''} per transition; mass matrix: the Gauss-Newton "
+    steps = (f"ceil({trajectory:g} / eps0) leapfrog steps per transition (integration time {trajectory:g})"
+             if trajectory > 0 else f"{leapfrog} leapfrog step{'s' if leapfrog != 1 else ''} per transition")
+    return (f"{steps}; mass matrix: the Gauss-Newton "
             f"Hessian of A0 at the minimum nearest the chain when the kernel's first phase starts ({method} to "
             f"|grad A0| < {settings.relax_gtol:g}); step eps0 = {settings.hmc_step:g} initially, drawn in eps0 (1 +- "
             f"{settings.hmc_jitter:g}) each transition, adapted every {settings.hmc_adapt_every} transitions of the "
@@ -133,8 +135,10 @@ def leapfrog_seconds(sites: int, D: int) -> float:
 
 
 def transition_seconds(settings, sites: int, D: int) -> float:
-    """Runtime estimate of one transition over ``sites`` path values of D components."""
-    return settings.hmc_leapfrog * leapfrog_seconds(sites, D)
+    """Runtime estimate of one transition over ``sites`` path values of D components (with
+    ``hmc_trajectory``, at the initial step ``hmc_step``; the warm-up may shorten it)."""
+    steps = leapfrog_steps(settings.hmc_leapfrog, float(settings.hmc_trajectory), float(settings.hmc_step))
+    return steps * leapfrog_seconds(sites, D)
 
 
 def schedule(settings, phase) -> Schedule:
@@ -153,11 +157,11 @@ def run(kernels, target, settings, sched, path, params, state, rng, s0, n, rec) 
     With an unobserved tail the transition is :func:`hmc_tail_run`'s."""
     rows = head_rows(target.mask)
     if rows == path.shape[0]:
-        kernels.hmc_run(path, params, state, target, sched, settings.hmc_leapfrog, float(settings.hmc_jitter), rng,
-                        s0, n, rec)  # fmt: skip
+        kernels.hmc_run(path, params, state, target, sched, settings.hmc_leapfrog, float(settings.hmc_trajectory),
+                        float(settings.hmc_jitter), rng, s0, n, rec)  # fmt: skip
     else:
         kernels.hmc_tail_run(path, params, state, target, head_target(target, rows), sched, settings.hmc_leapfrog,
-                             float(settings.hmc_jitter), rng, s0, n, rec)  # fmt: skip
+                             float(settings.hmc_trajectory), float(settings.hmc_jitter), rng, s0, n, rec)  # fmt: skip
 
 
 def gauss_newton(path, params, target, ridge, band, border, C):
@@ -280,9 +284,21 @@ def hmc_start(path, params, target, work):
     a_cur[0] = energy_gradient(zc, work, target, gc)
 
 
-def hmc_propose(state, target, n_leap, jitter, rng, work):
+@inline
+def leapfrog_steps(n_leap, traj, eps0):
+    """Leapfrog steps of a transition: ``n_leap``, or with an integration time ``traj`` > 0
+    (``hmc_trajectory``) ceil(traj / eps0), at least 1: a fixed time however far the
+    warm-up adapts eps0 (Stan's static HMC, its ``int_time``). eps0 is fixed while
+    recording, and with it the number of steps, so the recorded kernel is one fixed kernel."""
+    if traj <= 0.0:
+        return n_leap
+    return max(1, int(np.ceil(traj / eps0 - 1e-9)))
+
+
+def hmc_propose(state, target, n_leap, traj, jitter, rng, work):
     """The leapfrog trajectory of one transition from the workspace's current point
-    (``hmc_start``) to z, gz (and the workspace's path and parameters). Returns (inside,
+    (``hmc_start``) to z, gz (and the workspace's path and parameters): ``n_leap`` steps, or
+    with ``traj`` > 0 ceil(traj / eps0) steps (:func:`leapfrog_steps`). Returns (inside,
     A0 at z, |p|^2 at the start, |p|^2 at the end); ``inside`` is False when a parameter
     left its bounds (the trajectory stops there and is rejected)."""
     N = work[0].shape[0] * work[0].shape[1]
@@ -292,6 +308,7 @@ def hmc_propose(state, target, n_leap, jitter, rng, work):
     border = state.border
     z, zc, gz, gc, p, v, a_cur = work[8], work[9], work[10], work[11], work[12], work[13], work[14]
     cols, rowf = work[15], work[16]
+    n_leap = leapfrog_steps(n_leap, traj, state.step[0])
     eps = state.step[0] * (1.0 + jitter * (2.0 * rng.random() - 1.0))
     kinetic0 = 0.0
     for i in range(S):
@@ -365,12 +382,12 @@ def hmc_commit(path, params, work, accepted, a_new, h_end):
         params[k] = zc[N + k]
 
 
-def hmc_transition(path, params, state, target, n_leap, jitter, rng, work):
+def hmc_transition(path, params, state, target, n_leap, traj, jitter, rng, work):
     """One transition from the workspace's current point (``hmc_start``): ``n_leap``
     leapfrog steps and the Metropolis test; the chain's ``path``, ``params`` get the
     result. Returns (whether it was accepted, whether it diverged)."""
     a_cur = work[14]
-    inside, a_new, kinetic0, kinetic1 = hmc_propose(state, target, n_leap, jitter, rng, work)
+    inside, a_new, kinetic0, kinetic1 = hmc_propose(state, target, n_leap, traj, jitter, rng, work)
     h_end = a_cur[0] + 0.5 * kinetic0
     dH = (a_new + 0.5 * kinetic1) - h_end
     accepted = hmc_metropolis(inside, dH, rng)
@@ -407,14 +424,14 @@ def hmc_energy(state, rec, s, h):
         e[0] = n
 
 
-def hmc_run(path, params, state, target, sched, n_leap, jitter, rng, s0, n_iter, rec):
+def hmc_run(path, params, state, target, sched, n_leap, traj, jitter, rng, s0, n_iter, rec):
     """Transitions s0 .. s0 + n_iter - 1, recorded: ``path``, ``params``, ``state`` and
     ``rec`` in place."""
     m1, D = path.shape
     work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band)
     hmc_start(path, params, target, work)
     for s in range(s0, s0 + n_iter):
-        accepted, diverging = hmc_transition(path, params, state, target, n_leap, jitter, rng, work)
+        accepted, diverging = hmc_transition(path, params, state, target, n_leap, traj, jitter, rng, work)
         count_whole_move(rec.acc_window, accepted)
         hmc_adapt(state, sched, s, accepted)
         hmc_energy(state, rec, s, work[14][1])
@@ -422,7 +439,7 @@ def hmc_run(path, params, state, target, sched, n_leap, jitter, rng, s0, n_iter,
         record_step(rec, s, 1.0, path, params, target, work[2], work[3], False)
 
 
-def hmc_tail_run(path, params, state, target, head, sched, n_leap, jitter, rng, s0, n_iter, rec):
+def hmc_tail_run(path, params, state, target, head, sched, n_leap, traj, jitter, rng, s0, n_iter, rec):
     """:func:`hmc_run` for a window whose rows past ``head``'s (n0 = its last row) carry no
     observation (:mod:`depi.kernels.tail`). Each transition is two exact updates in the
     coordinates (x(0..n0), p, w), w the tail's residuals:
@@ -455,7 +472,7 @@ def hmc_tail_run(path, params, state, target, head, sched, n_leap, jitter, rng, 
     hmc_start(hpath, params, head, work)
     a_cur = work[14]
     for s in range(s0, s0 + n_iter):
-        inside, a_new, kinetic0, kinetic1 = hmc_propose(state, head, n_leap, jitter, rng, work)
+        inside, a_new, kinetic0, kinetic1 = hmc_propose(state, head, n_leap, traj, jitter, rng, work)
         h_end = a_cur[0] + 0.5 * kinetic0 + L
         within = inside  # the bounds (a failed tail solve is a divergence, an exit is not)
         L_new = L
@@ -495,5 +512,5 @@ def hmc_advance(path, params, state, target, sched, n_leap, jitter, rng, n_iter)
     work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band)
     hmc_start(path, params, target, work)
     for s in range(n_iter):
-        accepted, _ = hmc_transition(path, params, state, target, n_leap, jitter, rng, work)
+        accepted, _ = hmc_transition(path, params, state, target, n_leap, 0.0, jitter, rng, work)
         hmc_adapt(state, sched, s, accepted)

@@ -70,7 +70,7 @@ def mala_run(path, params, state, target, sched, jitter, rng, s0, n_iter, rec):
     work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band)
     hmc_start(path, params, target, work)
     for s in range(s0, s0 + n_iter):
-        accepted, diverging = hmc_transition(path, params, state, target, 1, jitter, rng, work)
+        accepted, diverging = hmc_transition(path, params, state, target, 1, 0.0, jitter, rng, work)
         count_whole_move(rec.acc_window, accepted)
         hmc_adapt(state, sched, s, accepted)
         hmc_energy(state, rec, s, work[14][1])

@@ -197,6 +197,11 @@ properties:
         exclusiveMaximum: 1
         default: 0.8
         description: the acceptance the leapfrog step adapts towards
+      hmc_trajectory:
+        type: number
+        minimum: 0
+        default: 0
+        description: "kernel hmc: the integration time of a transition; its leapfrog steps are ceil(hmc_trajectory / eps0) for the adapted step eps0 (config.yaml: 2.4, i.e. 12 steps of 0.2); 0: hmc_leapfrog steps"
   run:
     type: object
     additionalProperties: false
