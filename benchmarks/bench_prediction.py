@@ -14,7 +14,14 @@ trapezoidal equation (``jax.lax.scan`` over rows, ``jnp.linalg.solve``), the Jac
 ``jnp.linalg.slogdet`` of I - (dt/2) dF/dx (``jax.jacfwd``). Checked once against
 depi's own action and :func:`depi.kernels.tail.tail_logdet` at depi's last state.
 ``numpyro.infer.MCMC(NUTS(potential_fn=...))`` at its defaults (diagonal mass matrix),
-one chain per seed from depi's seeded start, ``--nuts-warmup`` + ``--nuts-draws``.
+one chain per seed from depi's seeded start, ``--nuts-warmup`` + ``--nuts-draws``, on
+z with (head, f) = start + M z, M from the exact Hessian of the JAX potential at the
+start (:func:`whitening`; a fixed linear map, so the same target). On theta itself
+(``--no-whiten``) NUTS's diagonal mass matrix cannot follow the head's correlations:
+measured, it ran at the maximum tree depth (1,023 steps per draw) throughout. Measured
+cost: about 0.7 s per draw at about 30 steps per draw (the tail's Newton solves in a
+``lax.scan`` dominate), so the reference is short; ``--save-reference`` keeps its draws
+for later comparisons (``--reference-from``).
 
 Agreement: the conditional mean and RMS of every x_a(n) and f from the two must agree
 within Monte Carlo error: |difference| / sqrt(MCSE_1^2 + MCSE_2^2) below ``--z`` (4.5)
@@ -26,6 +33,7 @@ power check fails. The last line is one JSON object with all of it.
 
     python benchmarks/bench_prediction.py [--chains 4] [--warmup 1000] [--record 5000]
         [--nuts-chains 2] [--nuts-warmup 1000] [--nuts-draws 2000] [--z 4.5]
+        [--save-reference ref.npz | --reference-from ref.npz]
 
 Needs NumPyro and JAX (``pip install -e '.[bench]'``).
 """
@@ -239,6 +247,9 @@ def main(argv=None) -> int:
     ap.add_argument("--no-whiten", dest="whiten", action="store_false",
                     help="NUTS on theta itself (its diagonal adaptation alone: tree depth 10 throughout, measured)")
     ap.add_argument("--floor", type=float, default=1e-8, help="Hessian eigenvalues clipped below floor x largest")
+    ap.add_argument("--save-reference", type=Path, default=None, help="keep the reference's draws here (.npz)")
+    ap.add_argument("--reference-from", type=Path, default=None,
+                    help="compare with the reference draws an earlier run saved, instead of running NUTS again")
     ap.add_argument("--z", type=float, default=4.5)
     args = ap.parse_args(argv)
     cfg = config.load(ROOT / "config" / "prediction.yaml")
@@ -248,7 +259,13 @@ def main(argv=None) -> int:
     n0 = head_rows(problem.target.mask) - 1
     d_depi, chains, warnings, starts = run_depi(problem, base, args)
     s_depi = summary(d_depi)
-    d_ref, ref_stats = run_reference(problem, n0, starts, args)
+    if args.reference_from:  # an earlier run's reference draws (its own starts), with its stats
+        saved = np.load(args.reference_from)
+        d_ref, ref_stats = saved["draws"], json.loads(str(saved["stats"]))
+    else:
+        d_ref, ref_stats = run_reference(problem, n0, starts, args)
+    if args.save_reference:
+        np.savez(args.save_reference, draws=d_ref, stats=json.dumps(ref_stats))
     s_ref = summary(d_ref)
     z_mean = (s_depi["mean"] - s_ref["mean"]) / np.hypot(s_depi["mcse_mean"], s_ref["mcse_mean"])
     z_rms = (s_depi["rms"] - s_ref["rms"]) / np.hypot(s_depi["mcse_sd"], s_ref["mcse_sd"])

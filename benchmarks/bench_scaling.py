@@ -8,7 +8,9 @@ the same observed fraction and pattern: components a with a mod 5 in {0, 3} (the
 
 - the start: the minimum of A0 relaxed by L-BFGS-B from the truth (the right basin);
 - one chain of depi's default kernel (config.yaml's HMC settings: Gauss-Newton mass
-  matrix at the start, 8 leapfrog steps, the step adapted during ``--warmup`` transitions,
+  matrix at the start, integration time ``hmc_trajectory`` = 2.4, i.e. ceil(2.4 / eps0)
+  leapfrog steps (``--leapfrog N``: N fixed steps instead, the kernel before the
+  integration time), the step adapted during ``--warmup`` transitions,
   then ``--record`` recorded transitions, every one kept; fewer where a transition is so
   slow that they would take more than ``--cell-seconds``, at least 200), timed without
   compilation (wall and CPU seconds, mass matrix and warm-up included);
@@ -48,22 +50,25 @@ import numpy as np
 from depi import config
 from depi.burnin import seed_by_relaxation
 from depi.experiment import make_problem, twin_data
+from depi.kernels import hmc
 from depi.relax import relax
 from depi.sampler import SamplerSettings, init_state, sample
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def cell_config(D: int, m: int):
+def cell_config(D: int, m: int, leapfrog: int = 0):
     raw = config.load(ROOT / "config" / "config.yaml").to_dict()
+    if leapfrog:
+        raw["sampler"].update(hmc_leapfrog=leapfrog, hmc_trajectory=0.0)
     raw["experiment"] = f"scaling-D{D}-m{m}"
     raw["model"]["D"] = D
     raw["twin"].update(m=m, m_pred=0, observed=[a for a in range(D) if a % 5 in (0, 3)])
     return config.from_dict(raw)
 
 
-def run_cell(D: int, m: int, warmup: int, record: int, seed_max: int, budget: float) -> dict:
-    cfg = cell_config(D, m)
+def run_cell(D: int, m: int, warmup: int, record: int, seed_max: int, budget: float, leapfrog: int = 0) -> dict:
+    cfg = cell_config(D, m, leapfrog)
     data = twin_data(cfg, m_pred=0)
     problem = make_problem(cfg, data)
     t0 = time.perf_counter()
@@ -98,6 +103,8 @@ def run_cell(D: int, m: int, warmup: int, record: int, seed_max: int, budget: fl
            "seconds": wall, "cpu_seconds": cpu, "seconds_per_transition": wall / (warmup + record),
            "ess_worst": worst, "ess_params": float(ess[-problem.K:].min()), "ess_per_s_worst": worst / wall,
            "cpu_s_per_ess_worst": cpu / worst, "step": float(state.kernels["hmc"].step[0]),
+           "leapfrog_steps": hmc.leapfrog_steps(settings.hmc_leapfrog, settings.hmc_trajectory,
+                                                float(state.kernels["hmc"].step[0])),
            "accept": float(np.nanmean(trace.accept[rec, 0])), "warmup_accept": float(np.nanmean(warm.accept[:, 0])),
            "relax_seconds": relax_s,
            "seeding_seconds_per_relaxation": seeding}  # fmt: skip
@@ -147,6 +154,8 @@ def main(argv=None) -> int:
     ap.add_argument("--figure", type=Path, default=None, help="write the log-log figure here (PNG)")
     ap.add_argument("--cells-from", type=Path, default=None,
                     help="reuse the cells of an earlier run's output (its 'cell' lines), run only the others")
+    ap.add_argument("--leapfrog", type=int, default=0,
+                    help="this many fixed leapfrog steps per transition instead of config.yaml's integration time")
     ap.add_argument("--skip", nargs="*", default=[], metavar="D,m", help="cells not to run (e.g. 200,1280)")
     args = ap.parse_args(argv)
     skip = {tuple(int(v) for v in c.split(",")) for c in args.skip}
@@ -158,7 +167,8 @@ def main(argv=None) -> int:
                 c = json.loads(line[5:])
                 done[(c["D"], c["m"])] = c
                 print(line, flush=True)
-    cells = [done.get((D, m)) or run_cell(D, m, args.warmup, args.record, args.seed_max, args.cell_seconds)
+    cells = [done.get((D, m)) or run_cell(D, m, args.warmup, args.record, args.seed_max, args.cell_seconds,
+                                          args.leapfrog)
              for m in args.m for D in args.D if (D, m) not in skip]  # fmt: skip
     print(json.dumps({"skipped": sorted(skip)}), flush=True)
     a, b = fit(cells)
@@ -166,6 +176,7 @@ def main(argv=None) -> int:
         figure(cells, a, b, args.figure)
     print(f"load average at end: {' '.join(f'{v:.2f}' for v in os.getloadavg())}", flush=True)
     print(json.dumps({"cost_exponent_m": a, "cost_exponent_D": b, "warmup": args.warmup, "record": args.record,
+                      "leapfrog": args.leapfrog,
                       "cells": cells}))  # fmt: skip
     return 0
 
