@@ -155,8 +155,8 @@ def hmc_transitions(problem: Problem, beta: float, path, params, rng, step, n: i
     state = hmc.State(step, np.zeros(1, np.int64), band, border, np.zeros(5))
     sched = Schedule(0, 1.0, 0, True, settings.hmc_adapt_every, float(settings.adapt_gain),
                      float(settings.hmc_target_accept))  # fmt: skip
-    problem.model.kernels.hmc_advance(path, params, state, target, sched, settings.hmc_leapfrog,
-                                      float(settings.hmc_jitter), rng, int(n))  # fmt: skip
+    problem.model.kernels.hmc_advance(path, params, state, target, sched, hmc.leapfrog(settings, settings.hmc_leapfrog),
+                                      rng, int(n))  # fmt: skip
 
 
 def preconditioner(problem: Problem, path, params, settings, rows: int | None = None):

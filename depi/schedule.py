@@ -206,7 +206,7 @@ def estimated_seconds(settings: SamplerSettings, sites: int, start: int, stop: i
         seconds += n * KERNELS[p.kernel].transition_seconds(settings, sites, D)
     if seeding and start == 0 and settings.burnin == "relax":
         rung = max(sites * RELAX_SECONDS_PER_SITE_STEP,
-                   settings.relax_transitions * KERNELS["hmc"].transition_seconds(settings, sites, D)
+                   settings.relax_transitions * settings.hmc_leapfrog * KERNELS["hmc"].leapfrog_seconds(sites, D)
                    + sites * (2 * D) ** 2 * FACTOR_SECONDS_PER_MAC)  # fmt: skip
         seconds += settings.relax_starts * settings.relax_ladder * rung
     return seconds

@@ -117,11 +117,11 @@ def test_an_integration_time_takes_ceil_of_it_over_the_adapted_step():
         return state, sample(problem, cfg, state, 300)
 
     for T, steps in ((1.6, 8), (1.61, 9), (0.05, 1)):
-        (a, ta), (b, tb) = chain(hmc_warmup=0, hmc_trajectory=T), chain(hmc_warmup=0, hmc_leapfrog=steps)
+        (_, ta), (_, tb) = chain(hmc_warmup=0, hmc_trajectory=T), chain(hmc_warmup=0, hmc_leapfrog=steps)
         for name in vars(ta):
             np.testing.assert_array_equal(getattr(ta, name), getattr(tb, name), err_msg=f"T={T}: {name}")
     # Adapting: the count follows eps0, so no fixed count reproduces the chain.
-    (a, ta), (b, tb) = chain(hmc_warmup=100, hmc_trajectory=1.6), chain(hmc_warmup=100, hmc_leapfrog=8)
+    (a, ta), (_, tb) = chain(hmc_warmup=100, hmc_trajectory=1.6), chain(hmc_warmup=100, hmc_leapfrog=8)
     eps0 = float(a.kernels["hmc"].step[0])
     assert abs(eps0 - 0.2) > 0.01, eps0  # the warm-up moved the step
     assert not np.array_equal(ta.samples_path, tb.samples_path)

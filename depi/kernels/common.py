@@ -49,6 +49,16 @@ class Target(NamedTuple):
     kind: int
 
 
+class Leapfrog(NamedTuple):
+    """A gradient kernel's trajectory settings: ``n`` leapfrog steps, or with ``time`` > 0
+    ceil(time / eps0) of them (:func:`depi.kernels.hmc.leapfrog_steps`); each transition's
+    step drawn in eps0 (1 +- ``jitter``)."""
+
+    n: int
+    time: float
+    jitter: float
+
+
 class Schedule(NamedTuple):
     """One phase's schedule as a kernel sees it (built by :mod:`depi.schedule`).
 

@@ -55,7 +55,7 @@ import numpy as np
 from depi._jit import inline
 from depi.kernels.action import gradient_into
 from depi.kernels.banded import columns, rows_forward, solve_lower, solve_upper
-from depi.kernels.common import GAUSSIAN, Schedule
+from depi.kernels.common import GAUSSIAN, Leapfrog, Schedule
 from depi.kernels.record import count_whole_move, record_energy, record_step
 from depi.kernels.tail import (
     head_rows,
@@ -146,6 +146,14 @@ def schedule(settings, phase) -> Schedule:
                     float(settings.adapt_gain), float(settings.hmc_target_accept))  # fmt: skip
 
 
+def leapfrog(settings, n: int | None = None) -> Leapfrog:
+    """The recorded phases' trajectory settings (``hmc_leapfrog``, ``hmc_trajectory``,
+    ``hmc_jitter``); with ``n``: n fixed steps (MALA's 1, the seeding's ``hmc_leapfrog``)."""
+    if n is not None:
+        return Leapfrog(int(n), 0.0, float(settings.hmc_jitter))
+    return Leapfrog(int(settings.hmc_leapfrog), float(settings.hmc_trajectory), float(settings.hmc_jitter))
+
+
 def preconditioned_rows(target) -> int:
     """The path rows the mass matrix covers: the whole window, or the rows up to the last
     observation when the window runs past the data (:mod:`depi.kernels.tail`)."""
@@ -157,11 +165,10 @@ def run(kernels, target, settings, sched, path, params, state, rng, s0, n, rec) 
     With an unobserved tail the transition is :func:`hmc_tail_run`'s."""
     rows = head_rows(target.mask)
     if rows == path.shape[0]:
-        kernels.hmc_run(path, params, state, target, sched, settings.hmc_leapfrog, float(settings.hmc_trajectory),
-                        float(settings.hmc_jitter), rng, s0, n, rec)  # fmt: skip
+        kernels.hmc_run(path, params, state, target, sched, leapfrog(settings), rng, s0, n, rec)
     else:
-        kernels.hmc_tail_run(path, params, state, target, head_target(target, rows), sched, settings.hmc_leapfrog,
-                             float(settings.hmc_trajectory), float(settings.hmc_jitter), rng, s0, n, rec)  # fmt: skip
+        kernels.hmc_tail_run(path, params, state, target, head_target(target, rows), sched, leapfrog(settings), rng, s0,
+                             n, rec)  # fmt: skip
 
 
 def gauss_newton(path, params, target, ridge, band, border, C):
@@ -295,10 +302,10 @@ def leapfrog_steps(n_leap, traj, eps0):
     return max(1, int(np.ceil(traj / eps0 - 1e-9)))
 
 
-def hmc_propose(state, target, n_leap, traj, jitter, rng, work):
+def hmc_propose(state, target, leap, rng, work):
     """The leapfrog trajectory of one transition from the workspace's current point
-    (``hmc_start``) to z, gz (and the workspace's path and parameters): ``n_leap`` steps, or
-    with ``traj`` > 0 ceil(traj / eps0) steps (:func:`leapfrog_steps`). Returns (inside,
+    (``hmc_start``) to z, gz (and the workspace's path and parameters): the steps of
+    ``leap`` (:class:`depi.kernels.common.Leapfrog`, :func:`leapfrog_steps`). Returns (inside,
     A0 at z, |p|^2 at the start, |p|^2 at the end); ``inside`` is False when a parameter
     left its bounds (the trajectory stops there and is rejected)."""
     N = work[0].shape[0] * work[0].shape[1]
@@ -308,8 +315,8 @@ def hmc_propose(state, target, n_leap, traj, jitter, rng, work):
     border = state.border
     z, zc, gz, gc, p, v, a_cur = work[8], work[9], work[10], work[11], work[12], work[13], work[14]
     cols, rowf = work[15], work[16]
-    n_leap = leapfrog_steps(n_leap, traj, state.step[0])
-    eps = state.step[0] * (1.0 + jitter * (2.0 * rng.random() - 1.0))
+    n_leap = leapfrog_steps(leap.n, leap.time, state.step[0])
+    eps = state.step[0] * (1.0 + leap.jitter * (2.0 * rng.random() - 1.0))
     kinetic0 = 0.0
     for i in range(S):
         p[i] = rng.standard_normal()
@@ -382,12 +389,12 @@ def hmc_commit(path, params, work, accepted, a_new, h_end):
         params[k] = zc[N + k]
 
 
-def hmc_transition(path, params, state, target, n_leap, traj, jitter, rng, work):
+def hmc_transition(path, params, state, target, leap, rng, work):
     """One transition from the workspace's current point (``hmc_start``): ``n_leap``
     leapfrog steps and the Metropolis test; the chain's ``path``, ``params`` get the
     result. Returns (whether it was accepted, whether it diverged)."""
     a_cur = work[14]
-    inside, a_new, kinetic0, kinetic1 = hmc_propose(state, target, n_leap, traj, jitter, rng, work)
+    inside, a_new, kinetic0, kinetic1 = hmc_propose(state, target, leap, rng, work)
     h_end = a_cur[0] + 0.5 * kinetic0
     dH = (a_new + 0.5 * kinetic1) - h_end
     accepted = hmc_metropolis(inside, dH, rng)
@@ -424,14 +431,14 @@ def hmc_energy(state, rec, s, h):
         e[0] = n
 
 
-def hmc_run(path, params, state, target, sched, n_leap, traj, jitter, rng, s0, n_iter, rec):
+def hmc_run(path, params, state, target, sched, leap, rng, s0, n_iter, rec):
     """Transitions s0 .. s0 + n_iter - 1, recorded: ``path``, ``params``, ``state`` and
     ``rec`` in place."""
     m1, D = path.shape
     work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band)
     hmc_start(path, params, target, work)
     for s in range(s0, s0 + n_iter):
-        accepted, diverging = hmc_transition(path, params, state, target, n_leap, traj, jitter, rng, work)
+        accepted, diverging = hmc_transition(path, params, state, target, leap, rng, work)
         count_whole_move(rec.acc_window, accepted)
         hmc_adapt(state, sched, s, accepted)
         hmc_energy(state, rec, s, work[14][1])
@@ -439,7 +446,7 @@ def hmc_run(path, params, state, target, sched, n_leap, traj, jitter, rng, s0, n
         record_step(rec, s, 1.0, path, params, target, work[2], work[3], False)
 
 
-def hmc_tail_run(path, params, state, target, head, sched, n_leap, traj, jitter, rng, s0, n_iter, rec):
+def hmc_tail_run(path, params, state, target, head, sched, leap, rng, s0, n_iter, rec):
     """:func:`hmc_run` for a window whose rows past ``head``'s (n0 = its last row) carry no
     observation (:mod:`depi.kernels.tail`). Each transition is two exact updates in the
     coordinates (x(0..n0), p, w), w the tail's residuals:
@@ -472,7 +479,7 @@ def hmc_tail_run(path, params, state, target, head, sched, n_leap, traj, jitter,
     hmc_start(hpath, params, head, work)
     a_cur = work[14]
     for s in range(s0, s0 + n_iter):
-        inside, a_new, kinetic0, kinetic1 = hmc_propose(state, head, n_leap, traj, jitter, rng, work)
+        inside, a_new, kinetic0, kinetic1 = hmc_propose(state, head, leap, rng, work)
         h_end = a_cur[0] + 0.5 * kinetic0 + L
         within = inside  # the bounds (a failed tail solve is a divergence, an exit is not)
         L_new = L
@@ -506,11 +513,11 @@ def hmc_tail_run(path, params, state, target, head, sched, n_leap, traj, jitter,
         record_step(rec, s, 1.0, path, params, target, Fc, g, False)
 
 
-def hmc_advance(path, params, state, target, sched, n_leap, jitter, rng, n_iter):
+def hmc_advance(path, params, state, target, sched, leap, rng, n_iter):
     """``n_iter`` transitions, not recorded (numbered from 0 for the adaptation)."""
     m1, D = path.shape
     work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band)
     hmc_start(path, params, target, work)
     for s in range(n_iter):
-        accepted, _ = hmc_transition(path, params, state, target, n_leap, 0.0, jitter, rng, work)
+        accepted, _ = hmc_transition(path, params, state, target, leap, rng, work)
         hmc_adapt(state, sched, s, accepted)

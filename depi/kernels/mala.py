@@ -61,16 +61,16 @@ def preconditioned_rows(target) -> int:
 
 def run(kernels, target, settings, sched, path, params, state, rng, s0, n, rec) -> None:
     """Transitions s0 .. s0 + n - 1 of one phase, in place."""
-    kernels.mala_run(path, params, state, target, sched, float(settings.hmc_jitter), rng, s0, n, rec)
+    kernels.mala_run(path, params, state, target, sched, hmc.leapfrog(settings, 1), rng, s0, n, rec)
 
 
-def mala_run(path, params, state, target, sched, jitter, rng, s0, n_iter, rec):
+def mala_run(path, params, state, target, sched, leap, rng, s0, n_iter, rec):
     """Transitions s0 .. s0 + n_iter - 1, recorded, in place."""
     m1, D = path.shape
     work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band)
     hmc_start(path, params, target, work)
     for s in range(s0, s0 + n_iter):
-        accepted, diverging = hmc_transition(path, params, state, target, 1, 0.0, jitter, rng, work)
+        accepted, diverging = hmc_transition(path, params, state, target, leap, rng, work)
         count_whole_move(rec.acc_window, accepted)
         hmc_adapt(state, sched, s, accepted)
         hmc_energy(state, rec, s, work[14][1])
