@@ -272,7 +272,7 @@ def main(argv=None) -> int:
     z_wide = (1.05 * s_depi["rms"] - s_ref["rms"]) / np.hypot(s_depi["mcse_sd"], s_ref["mcse_sd"])
     agree = bool(np.abs(z_mean).max() < args.z and np.abs(z_rms).max() < args.z)
     power = bool(np.abs(z_wide).max() > args.z)
-    out = {"args": vars(args), "n0": int(n0), "depi_chains": chains, "depi_warnings": warnings,
+    out = {"args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}, "n0": int(n0), "depi_chains": chains, "depi_warnings": warnings,
            "reference_chains": ref_stats}  # fmt: skip
     for name, s in (("depi", s_depi), ("reference", s_ref)):
         i, j = int(s["ess"].argmin()), int(s["rhat"].argmax())

@@ -23,7 +23,7 @@ KERNELS = {
     "mala": (dict(kernel="mala", burnin="relax", relax_starts=2, hmc_warmup=1_000, thin=1), 20_000),
     # config.yaml's HMC: an integration time, the leapfrog steps following the adapted step
     "hmc_T": (dict(kernel="hmc", burnin="relax", relax_starts=2, hmc_warmup=1_000, hmc_trajectory=2.4, thin=1),
-              10_000),
+              20_000),
 }
 
 
@@ -76,7 +76,7 @@ def test_posterior_is_proper_and_recorded_everything(run):
     problem, moments, draws, mean, sd, record = run
     assert moments.count == CHAINS * record
     assert np.isfinite(sd).all() and (sd > 0).all()
-    assert draws.shape == (CHAINS, record, 45)
+    assert draws.shape == (CHAINS, 20_000, 45)
 
 
 def test_means_match_exact_posterior(run):
