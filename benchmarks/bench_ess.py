@@ -93,6 +93,7 @@ import numpy as np
 from depi import config
 from depi.burnin import seed_by_relaxation
 from depi.experiment import make_problem, twin_data
+from depi.kernels import hmc
 from depi.sampler import SamplerSettings, init_state, sample
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -131,6 +132,7 @@ def run_depi(problem, settings, start, record):
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     stats = ess_and_mcse(trace.samples_path, trace.samples_params)
     rec = trace.trace_sweep >= settings.burnin_sweeps
+    run_depi.last_state = state  # the adapted kernel state (the leapfrog count of an integration time)
     return stats, seconds, cpu, float(np.nanmean(trace.accept[rec, 0]))
 
 
@@ -327,9 +329,12 @@ def main(argv=None):
     record = int(20_000 * sc)
     stats["hmc"], sec, cpu, acc = run_depi(problem, hmc_settings, start, record)
     n_trans = hmc_settings.burnin_sweeps + record
-    results["hmc"] = row(stats["hmc"], sec, cpu, n_trans * hmc_settings.hmc_leapfrog, accept=acc,
-                         transitions=n_trans, leapfrog_per_transition=hmc_settings.hmc_leapfrog,
-                         step="leapfrog")  # fmt: skip
+    # With an integration time the count follows the adapted step (hmc_trajectory): the
+    # recorded transitions' count, also taken for the warm-up's (whose steps adapted).
+    per = hmc.leapfrog_steps(hmc_settings.hmc_leapfrog, hmc_settings.hmc_trajectory,
+                             float(run_depi.last_state.kernels["hmc"].step[0]))
+    results["hmc"] = row(stats["hmc"], sec, cpu, n_trans * per, accept=acc, transitions=n_trans,
+                         leapfrog_per_transition=per, step="leapfrog")  # fmt: skip
     print("hmc", json.dumps(results["hmc"]), flush=True)
 
     if paper:
