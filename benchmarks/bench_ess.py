@@ -119,7 +119,8 @@ def ess_and_mcse(path_draws, param_draws):
 
 
 def run_depi(problem, settings, start, record):
-    """Warm-up (adaptation) then ``record`` recorded steps from ``start``; time excludes compilation."""
+    """Warm-up (adaptation) then ``record`` recorded steps from ``start``; time excludes compilation.
+    Returns (ESS stats, seconds, CPU seconds, recorded acceptance, the chain's final state)."""
     path, params = start
     state = init_state(problem, settings, 0)
     state.path, state.params = path.copy(), params.copy()
@@ -132,8 +133,7 @@ def run_depi(problem, settings, start, record):
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     stats = ess_and_mcse(trace.samples_path, trace.samples_params)
     rec = trace.trace_sweep >= settings.burnin_sweeps
-    run_depi.last_state = state  # the adapted kernel state (the leapfrog count of an integration time)
-    return stats, seconds, cpu, float(np.nanmean(trace.accept[rec, 0]))
+    return stats, seconds, cpu, float(np.nanmean(trace.accept[rec, 0])), state
 
 
 def jax_vector_field(model_name: str):
@@ -319,7 +319,7 @@ def main(argv=None):
         met = SamplerSettings(kernel="metropolis", burnin="paper", anneal_sweeps=0, settle_sweeps=int(20_000 * sc),
                               thin=50, trace_stride=100)  # fmt: skip
         record = int(800_000 * sc)
-        stats["metropolis"], sec, cpu, acc = run_depi(problem, met, start, record)
+        stats["metropolis"], sec, cpu, acc, _ = run_depi(problem, met, start, record)
         results["metropolis"] = row(stats["metropolis"], sec, cpu, met.burnin_sweeps + record, accept=acc,
                                     sweeps=met.burnin_sweeps + record, step="sweep")  # fmt: skip
         print("metropolis", json.dumps(results["metropolis"]), flush=True)
@@ -327,12 +327,12 @@ def main(argv=None):
     # From the start directly: no Metropolis sweeps, the kernel's warm-up (mass matrix, step) only.
     hmc_settings = default_kernel(cfg)
     record = int(20_000 * sc)
-    stats["hmc"], sec, cpu, acc = run_depi(problem, hmc_settings, start, record)
+    stats["hmc"], sec, cpu, acc, state = run_depi(problem, hmc_settings, start, record)
     n_trans = hmc_settings.burnin_sweeps + record
     # With an integration time the count follows the adapted step (hmc_trajectory): the
     # recorded transitions' count, also taken for the warm-up's (whose steps adapted).
     per = hmc.leapfrog_steps(hmc_settings.hmc_leapfrog, hmc_settings.hmc_trajectory,
-                             float(run_depi.last_state.kernels["hmc"].step[0]))
+                             float(state.kernels["hmc"].step[0]))
     results["hmc"] = row(stats["hmc"], sec, cpu, n_trans * per, accept=acc, transitions=n_trans,
                          leapfrog_per_transition=per, step="leapfrog")  # fmt: skip
     print("hmc", json.dumps(results["hmc"]), flush=True)
@@ -341,7 +341,7 @@ def main(argv=None):
         # MALA: HMC's settings with one leapfrog step per transition, as many gradients as HMC.
         mala_settings = SamplerSettings(**{**vars(hmc_settings), "kernel": "mala", "thin": hmc_settings.hmc_leapfrog})
         record = int(20_000 * sc) * hmc_settings.hmc_leapfrog
-        stats["mala"], sec, cpu, acc = run_depi(problem, mala_settings, start, record)
+        stats["mala"], sec, cpu, acc, _ = run_depi(problem, mala_settings, start, record)
         n_trans = mala_settings.burnin_sweeps + record
         results["mala"] = row(stats["mala"], sec, cpu, n_trans, accept=acc, transitions=n_trans,
                               leapfrog_per_transition=1, step="leapfrog")  # fmt: skip

@@ -390,8 +390,8 @@ def hmc_commit(path, params, work, accepted, a_new, h_end):
 
 
 def hmc_transition(path, params, state, target, leap, rng, work):
-    """One transition from the workspace's current point (``hmc_start``): ``n_leap``
-    leapfrog steps and the Metropolis test; the chain's ``path``, ``params`` get the
+    """One transition from the workspace's current point (``hmc_start``): the leapfrog
+    steps of ``leap`` and the Metropolis test; the chain's ``path``, ``params`` get the
     result. Returns (whether it was accepted, whether it diverged)."""
     a_cur = work[14]
     inside, a_new, kinetic0, kinetic1 = hmc_propose(state, target, leap, rng, work)
