@@ -14,8 +14,9 @@ the worst path value x_a(n), over one long chain each.
 Samplers (run lengths times ``--scale``):
 
 - ``hmc``: depi's default kernel, HMC preconditioned by the Gauss-Newton Hessian, with
-  the config's kernel settings (config.yaml's where the config runs the paper's
-  protocol: 8 leapfrog steps, 1,000 warm-up transitions), started directly from the
+  the kernel settings the workflow runs for the experiment (its file over config.yaml,
+  as ``snakemake --configfile`` merges them; config.yaml's own where the experiment runs
+  the paper's protocol: integration time 2.4, 1,000 warm-up transitions), started directly from the
   start point (no seeding relaxations) with every transition kept; 20,000 recorded
   transitions. Its time includes building and factoring the mass matrix.
 - ``nuts``: NumPyro's NUTS through its standard API at its defaults:
@@ -93,6 +94,7 @@ import numpy as np
 from depi import config
 from depi.burnin import seed_by_relaxation
 from depi.experiment import make_problem, twin_data
+from depi.guard import overlaid
 from depi.kernels import hmc
 from depi.sampler import SamplerSettings, init_state, sample
 
@@ -304,7 +306,8 @@ def main(argv=None):
     print(f"experiment {args.experiment}; load average at start: {' '.join(f'{v:.2f}' for v in os.getloadavg())}",
           flush=True)  # fmt: skip
 
-    cfg = config.load(ROOT / "config" / EXPERIMENTS[args.experiment])
+    # The experiment as the workflow runs it: its file over config/config.yaml.
+    cfg = config.from_dict(overlaid(ROOT / "config/config.yaml", [ROOT / "config" / EXPERIMENTS[args.experiment]]))
     data = twin_data(cfg, m_pred=0)
     problem = make_problem(cfg, data)
     t0 = time.perf_counter()

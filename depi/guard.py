@@ -121,6 +121,23 @@ def replace_model_mappings(config: dict, paths) -> None:
                 config["model"].pop("file", None)
 
 
+def overlaid(base: str | os.PathLike, paths) -> dict:
+    """The configuration the workflow runs for ``snakemake --configfile <paths>``: each of
+    ``paths`` merged over ``base`` (config/config.yaml) key by key, as Snakemake merges a
+    --configfile, then :func:`replace_model_mappings`. (For scripts that sample an
+    experiment outside the workflow, e.g. the benchmarks, and for tests.)"""
+
+    def deep(a: dict, b: dict) -> dict:
+        return {**a, **{k: deep(a[k], v) if isinstance(v, dict) and isinstance(a.get(k), dict) else v
+                        for k, v in b.items()}}  # fmt: skip
+
+    config = yaml.safe_load(Path(base).read_text()) or {}
+    for p in paths:
+        config = deep(config, yaml.safe_load(Path(p).read_text()) or {})
+    replace_model_mappings(config, paths)
+    return config
+
+
 def inherited_sections(paths, base: dict) -> list[str]:
     """The top-level sections of the main config that none of ``paths`` sets (they are
     taken from the main config)."""

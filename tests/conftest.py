@@ -32,6 +32,29 @@ def random_problem(model_name, D, m, seed, measurement="gaussian", Rm=8.0, Rf=10
     return Problem(model, Observations(y, mask, 0.05), Rm=Rm, Rf=Rf, measurement=measurement)
 
 
+#: Modules whose tests share one session fixture: a worker of pytest-xdist runs them all.
+SHARED_FIXTURE_GROUPS = {"test_workflow": "test_run", "test_draws": "test_run"}
+
+#: The longest modules (minutes each, mostly workflow runs and waiting on Slurm and on
+#: killed runs), handed out to the workers first so that no long module starts last.
+LONGEST_FIRST = ("test_slurm", "test_workflow", "test_faults", "test_gaussian_posterior", "test_chunks",
+                 "test_user_model")  # fmt: skip
+
+
+def pytest_collection_modifyitems(config, items):
+    """Under pytest-xdist (``-n 2 --dist loadgroup``, the README's test command): every
+    module is one unit of work, so its module-scoped fixtures (a workflow run, a Slurm
+    cluster) are built once, on one worker; modules reading the session's ``test_run``
+    share a unit; the longest units go first."""
+    def module(item):
+        return Path(str(item.fspath)).stem
+
+    for item in items:
+        item.add_marker(pytest.mark.xdist_group(SHARED_FIXTURE_GROUPS.get(module(item), module(item))))
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(module(item), len(rank)))  # stable: file order otherwise
+
+
 @pytest.fixture
 def make_problem():
     return random_problem

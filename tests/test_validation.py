@@ -360,23 +360,12 @@ def test_shipped_configs_pass():
     workflow then replaces the model-specific mappings), passes the checks."""
     from pathlib import Path
 
-    import yaml
-
     from depi.config import from_dict
+    from depi.guard import overlaid
 
     root = Path(__file__).resolve().parents[1] / "config"
-
-    def deep(a, b):
-        return {**a, **{k: deep(a[k], v) if isinstance(v, dict) and isinstance(a.get(k), dict) else v
-                        for k, v in b.items()}}  # fmt: skip
-
-    base = yaml.safe_load((root / "config.yaml").read_text())
-    from depi.guard import replace_model_mappings
-
     for path in sorted(root.glob("*.yaml")):
-        merged = deep(base, yaml.safe_load(path.read_text()) or {})
-        replace_model_mappings(merged, [path])
-        from_dict(merged)
+        from_dict(overlaid(root / "config.yaml", [path]))
 
 
 @pytest.mark.parametrize(

@@ -23,17 +23,9 @@ from run_workflow import ROOT, SNAKEMAKE, snakemake
 def merged_config(name):
     """config/<name>.yaml over config/config.yaml, as snakemake merges --configfile, as depi sees it."""
     from depi.config import from_dict
+    from depi.guard import overlaid
 
-    def deep(a, b):
-        return {**a, **{k: deep(a[k], v) if isinstance(v, dict) and isinstance(a.get(k), dict) else v
-                        for k, v in b.items()}}  # fmt: skip
-
-    from depi.guard import replace_model_mappings
-
-    base = yaml.safe_load((ROOT / "config/config.yaml").read_text())
-    merged = deep(base, yaml.safe_load((ROOT / f"config/{name}.yaml").read_text()))
-    replace_model_mappings(merged, [ROOT / f"config/{name}.yaml"])
-    return from_dict(merged)
+    return from_dict(overlaid(ROOT / "config/config.yaml", [ROOT / f"config/{name}.yaml"]))
 
 
 def test_outputs(test_run):
