@@ -1,15 +1,14 @@
 """On the linear model the path posterior is exactly Gaussian: the sampled moments must
 agree with the solved mean and covariance within Monte Carlo error."""
 
-import arviz as az
 import naive
 import numpy as np
 import pytest
+from chains import mcse, run_chains
 
 from depi.models import get_model
-from depi.moments import merge_all
 from depi.problem import Observations, Problem
-from depi.sampler import SamplerSettings, init_state, sample
+from depi.sampler import SamplerSettings
 
 Z = 4.0  # allowed deviation in Monte Carlo standard errors
 CHAINS = 4
@@ -56,20 +55,9 @@ def run(request):
     settings, record = KERNELS[kernel]
     cfg = SamplerSettings(**settings)
     seeds = np.random.SeedSequence(5).spawn(CHAINS)
-    states, draws = [], []
-    for seed in seeds:
-        state = init_state(problem, cfg, seed)
-        trace = sample(problem, cfg, state, cfg.burnin_sweeps + record)
-        states.append(state)
-        draws.append(np.concatenate([trace.samples_path.reshape(len(trace.sample_sweep), -1),
-                                     trace.samples_params], axis=1))  # fmt: skip
+    moments, draws = run_chains(problem, cfg, seeds, record)
     mean, cov = naive.gaussian_posterior(problem)
-    return problem, merge_all([s.moments for s in states]), np.stack(draws), mean, np.sqrt(np.diag(cov)), record
-
-
-def mcse(series):
-    """MCSE of the mean of each column of ``series : (chain, draw, S)``."""
-    return az.mcse(az.convert_to_dataset(series), method="mean")["x"].values
+    return problem, moments, draws, mean, np.sqrt(np.diag(cov)), record
 
 
 def test_posterior_is_proper_and_recorded_everything(run):

@@ -68,9 +68,9 @@ Power: the same comparisons, with the HMC draws altered, must fail.
 
 from __future__ import annotations
 
-import arviz as az
 import numpy as np
 import pytest
+from chains import mcse
 from conftest import twin_settings
 from scipy.stats import norm
 
@@ -138,11 +138,6 @@ def run(seed: int = CHAIN_SEED) -> dict:
         met=run_kernel(pb, (path, params), METROPOLIS, MET_RECORD, met_seeds.spawn(CHAINS)),
         hmc=run_kernel(pb, (path, params), HMC, HMC_RECORD, hmc_seeds.spawn(CHAINS)),
     )  # fmt: skip
-
-
-def mcse(psi: np.ndarray) -> np.ndarray:
-    """MCSE of the mean of each column of ``psi : (chain, draw, S)``."""
-    return az.mcse(az.convert_to_dataset(psi), method="mean")["x"].values
 
 
 def estimates(draws: np.ndarray, stats=STATS) -> tuple[dict, dict]:

@@ -7,10 +7,10 @@ test_gaussian_posterior.py, ``hmc-*-tail``), and chunked runs bit-identical."""
 import arviz as az
 import numpy as np
 import pytest
+from chains import mcse, run_chains
 
 from depi.kernels.tail import head_rows, head_target
 from depi.models.userfile import load_model_file
-from depi.moments import merge_all
 from depi.problem import Observations, Problem
 from depi.sampler import SamplerSettings, init_state, sample
 
@@ -124,20 +124,7 @@ def test_tail_solve_reports_a_failed_step(cubic):
 
 
 def draws_of(problem, cfg, record, seed):
-    seeds = np.random.SeedSequence(seed).spawn(CHAINS)
-    states, draws = [], []
-    for s in seeds:
-        state = init_state(problem, cfg, s)
-        trace = sample(problem, cfg, state, cfg.burnin_sweeps + record)
-        states.append(state)
-        draws.append(np.concatenate([trace.samples_path.reshape(len(trace.sample_sweep), -1),
-                                     trace.samples_params], axis=1))  # fmt: skip
-    return merge_all([s.moments for s in states]), np.stack(draws)
-
-
-def mcse(series):
-    """MCSE of the mean of each column of ``series : (chain, draw, S)``."""
-    return az.mcse(az.convert_to_dataset(series), method="mean")["x"].values
+    return run_chains(problem, cfg, np.random.SeedSequence(seed).spawn(CHAINS), record)
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,26 @@
+"""The statistical tests' shared helpers: independent chains of a problem run in process,
+and the Monte Carlo standard error of their means."""
+
+import arviz as az
+import numpy as np
+
+from depi.moments import merge_all
+from depi.sampler import init_state, sample
+
+
+def run_chains(problem, cfg, seeds, record):
+    """One chain per seed, its burn-in then ``record`` recorded sweeps or transitions:
+    (the chains' running moments merged, draws ``(chain, draw, values + parameters)``)."""
+    states, draws = [], []
+    for seed in seeds:
+        state = init_state(problem, cfg, seed)
+        trace = sample(problem, cfg, state, cfg.burnin_sweeps + record)
+        states.append(state)
+        draws.append(np.concatenate([trace.samples_path.reshape(len(trace.sample_sweep), -1),
+                                     trace.samples_params], axis=1))  # fmt: skip
+    return merge_all([s.moments for s in states]), np.stack(draws)
+
+
+def mcse(series):
+    """MCSE of the mean of each column of ``series : (chain, draw, S)`` (arviz)."""
+    return az.mcse(az.convert_to_dataset(series), method="mean")["x"].values
