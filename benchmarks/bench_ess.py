@@ -82,6 +82,7 @@ per sweep).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -126,10 +127,11 @@ def run_depi(problem, settings, start, record):
     path, params = start
     state = init_state(problem, settings, 0)
     state.path, state.params = path.copy(), params.copy()
-    warm = state.copy()
-    sample(
-        problem, settings, warm, min(settings.burnin_sweeps + 2, settings.burnin_sweeps + record)
-    )  # compile
+    # Compile: every phase of the chain for 2 sweeps or transitions, on a copy (a full-length
+    # warm-up here would double the cost of a slow posterior's warm-up, e.g. nakl's).
+    short = dataclasses.replace(settings, anneal_sweeps=min(settings.anneal_sweeps, 2),
+                                settle_sweeps=min(settings.settle_sweeps, 2), hmc_warmup=min(settings.hmc_warmup, 2))
+    sample(problem, short, state.copy(), short.burnin_sweeps + 2)
     t0, c0 = time.perf_counter(), time.process_time()
     trace = sample(problem, settings, state, settings.burnin_sweeps + record)
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
