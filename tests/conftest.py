@@ -42,12 +42,13 @@ LONGEST_FIRST = ("test_slurm", "test_workflow", "test_faults", "test_gaussian_po
 
 
 def pytest_collection_modifyitems(config, items):
-    """Under pytest-xdist (``-n 2 --dist loadgroup``, the README's test command): every
+    """Under pytest-xdist (``-n 2 --dist loadgroup``, pyproject.toml's addopts): every
     module is one unit of work, so its module-scoped fixtures (a workflow run, a Slurm
     cluster) are built once, on one worker; modules reading the session's ``test_run``
     share a unit; the longest units go first."""
+
     def module(item):
-        return Path(str(item.fspath)).stem
+        return item.path.stem
 
     for item in items:
         item.add_marker(pytest.mark.xdist_group(SHARED_FIXTURE_GROUPS.get(module(item), module(item))))
