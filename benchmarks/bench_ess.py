@@ -37,7 +37,9 @@ Samplers (run lengths times ``--scale``):
 - ``metropolis`` (paper only): depi's single-site Metropolis, 20,000 adapting sweeps at
   beta = 1, then 800,000 recorded sweeps, every 50th kept.
 - ``mala`` (paper only): depi's preconditioned MALA with HMC's settings and start,
-  8 x 20,000 recorded transitions (as many gradients as HMC's), every 8th kept.
+  k x 20,000 recorded transitions for HMC's k leapfrog steps per transition (as many
+  gradients as HMC's; k = ceil(T / eps0) at its adapted step, 8 on the paper's posterior),
+  every k-th kept.
 
 Time: wall seconds (and CPU seconds of this process) of warm-up / adaptation plus
 sampling, compilation excluded. depi's kernels are run once on a copy first (Numba).
@@ -344,8 +346,9 @@ def main(argv=None):
 
     if paper:
         # MALA: HMC's settings with one leapfrog step per transition, as many gradients as HMC.
-        mala_settings = SamplerSettings(**{**vars(hmc_settings), "kernel": "mala", "thin": hmc_settings.hmc_leapfrog})
-        record = int(20_000 * sc) * hmc_settings.hmc_leapfrog
+        # (per: HMC's leapfrog steps per recorded transition, its integration time's count.)
+        mala_settings = SamplerSettings(**{**vars(hmc_settings), "kernel": "mala", "thin": per})
+        record = int(20_000 * sc) * per
         stats["mala"], sec, cpu, acc, _ = run_depi(problem, mala_settings, start, record)
         n_trans = mala_settings.burnin_sweeps + record
         results["mala"] = row(stats["mala"], sec, cpu, n_trans, accept=acc, transitions=n_trans,
