@@ -29,12 +29,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from depi.burnin import seed_by_relaxation
 from depi.config import from_dict
 from depi.experiment import make_problem, twin_data
 from depi.forecast import forecast
+from depi.guard import overlaid
 from depi.kernels import KERNELS
 from depi.moments import Moments
 from depi.relax import relax
@@ -55,8 +55,11 @@ def main() -> None:
     ap.add_argument("--warmup", type=int, default=500)
     ap.add_argument("--record", type=int, default=2000)
     ap.add_argument("--figure", default="docs/nakl_forecast.png")
+    ap.add_argument("--metric-states", type=int, default=None,
+                    help="hmc_metric_states (default: the config's; 0: the Hessian at the minimum throughout)")
     args = ap.parse_args()
-    raw = yaml.safe_load(Path(args.config).read_text())
+    root = Path(__file__).resolve().parents[1]
+    raw = overlaid(root / "config/config.yaml", [args.config])  # what snakemake --configfile runs
     if args.m is not None:
         raw["twin"]["m"] = args.m
     cfg = from_dict(raw)
@@ -73,6 +76,9 @@ def main() -> None:
 
     settings = dataclasses.replace(cfg.sampler, relax_starts=max(1, args.starts), hmc_warmup=args.warmup, thin=1,
                                    end_stride=10, trace_stride=10)  # fmt: skip
+    if args.metric_states is not None:
+        settings = dataclasses.replace(settings, hmc_metric_states=args.metric_states)
+    out["hmc_trajectory"], out["hmc_metric_states"] = settings.hmc_trajectory, settings.hmc_metric_states
     if args.starts:
         t0 = time.perf_counter()
         _, _, actions = seed_by_relaxation(problem, settings, np.random.default_rng(1))
@@ -92,6 +98,8 @@ def main() -> None:
     rec = trace.trace_sweep >= settings.burnin_sweeps
     out["acceptance"] = float(np.nanmean(trace.accept[rec, 0]))
     out["hmc_step"] = float(state.kernels["hmc"].step[0])
+    T = settings.hmc_trajectory
+    out["leapfrog_steps"] = int(np.ceil(T / out["hmc_step"] - 1e-9)) if T > 0 else int(settings.hmc_leapfrog)
     mom = state.moments
     s = (m + 1) * problem.D
     mean, sd = mom.mean[s:], mom.rms[s:]

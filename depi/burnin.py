@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from depi.gauss_newton import gauss_newton_factor
+from depi.gauss_newton import factor, gauss_newton_factor, gauss_newton_matrix
 from depi.kernels import hmc
 from depi.kernels.common import Schedule
 from depi.kernels.tail import head_rows
@@ -152,7 +152,8 @@ def hmc_transitions(problem: Problem, beta: float, path, params, rng, step, n: i
     at the start and adapting ``step[0]`` every ``hmc_adapt_every`` (nothing recorded)."""
     target = problem.target._replace(Rf=beta * problem.target.Rf)
     band, border = gauss_newton_factor(problem, path, params, beta=beta)
-    state = hmc.State(step, np.zeros(1, np.int64), band, border, np.zeros(5))
+    state = hmc.State(step, np.zeros(1, np.int64), band, border, np.zeros(5), np.zeros((0, 0)), np.zeros((0, 0)),
+                      np.zeros(1, np.int64))  # fmt: skip
     sched = Schedule(0, 1.0, 0, True, settings.hmc_adapt_every, float(settings.adapt_gain),
                      float(settings.hmc_target_accept))  # fmt: skip
     problem.model.kernels.hmc_advance(path, params, state, target, sched, hmc.leapfrog(settings, settings.hmc_leapfrog),
@@ -171,3 +172,25 @@ def preconditioner(problem: Problem, path, params, settings, rows: int | None = 
     where = "" if rows == problem.m + 1 else f" (rows 0..{rows - 1}; the rest is the unobserved tail)"
     log.info("HMC preconditioner: Gauss-Newton Hessian at the nearby minimum A0 = %.2f%s", r.action, where)
     return gauss_newton_factor(head, r.path, r.params)
+
+
+def add_to_metric(problem: Problem, path, params, state, rows: int):
+    """A gradient kernel's ``state`` with the Gauss-Newton Hessian at the chain's (path,
+    params) added to its warm-up sum (``hmc_metric_states``; of the first ``rows`` rows, as
+    :func:`preconditioner`)."""
+    band, border = gauss_newton_matrix(problem.head(rows), np.asarray(path)[:rows], params)
+    if state.metric_count[0] > 0:
+        band += state.metric_band
+        border += state.metric_border
+    return state._replace(metric_band=band, metric_border=border, metric_count=state.metric_count + 1)
+
+
+def averaged_preconditioner(state):
+    """``state`` with its mass matrix made from the warm-up's sum (:func:`add_to_metric`):
+    the factor of the average of the Gauss-Newton Hessians at the chain's states, the sum
+    emptied."""
+    n = int(state.metric_count[0])
+    band, border = factor(state.metric_band / n, state.metric_border / n)
+    log.info("HMC mass matrix: the Gauss-Newton Hessian averaged over %d states of the warm-up", n)
+    return state._replace(band=band, border=border, metric_band=np.zeros((0, 0)), metric_border=np.zeros((0, 0)),
+                          metric_count=np.zeros(1, np.int64))  # fmt: skip

@@ -18,6 +18,14 @@ from depi.problem import Problem
 def gauss_newton_factor(problem: Problem, path, params, ridge: float = 0.0, beta: float = 1.0):
     """(band, border): the bordered band Cholesky factor (:mod:`depi.kernels.banded`) of
     the Gauss-Newton Hessian of A0 at (path, params), with the model weights Rf -> beta Rf."""
+    return factor(*gauss_newton_matrix(problem, path, params, ridge, beta))
+
+
+def gauss_newton_matrix(problem: Problem, path, params, ridge: float = 0.0, beta: float = 1.0):
+    """(band, border): the Gauss-Newton Hessian itself (not factored) in the storage of
+    :func:`factor`'s input: A's lower band, and ``border`` (N + K, K) with B in its first N
+    rows and C in its last K. Sums of these are the Hessian summed (the warm-up's
+    averaged mass matrix, :func:`depi.sampler.sample`)."""
     N, D, K = (problem.m + 1) * problem.D, problem.D, problem.K
     band = np.zeros((N, 2 * D))
     border = np.zeros((N + K, K))
@@ -25,6 +33,17 @@ def gauss_newton_factor(problem: Problem, path, params, ridge: float = 0.0, beta
     target = problem.target._replace(Rf=float(beta * problem.target.Rf))
     problem.model.kernels.gauss_newton(problem.check_path(path), problem.check_params(params), target, float(ridge),
                                        band, border, C)  # fmt: skip
+    border[N:] = C
+    return band, border
+
+
+def factor(band: np.ndarray, border: np.ndarray):
+    """(band, border): the factor of the matrix :func:`gauss_newton_matrix` stores (new
+    arrays; the input is left as it is)."""
+    N, K = band.shape[0], border.shape[1]
+    band, C = band.copy(), border[N:].copy()
+    border = border.copy()
+    border[N:] = 0.0
     try:
         bordered_cholesky(band, border, C)
     except ValueError:

@@ -23,12 +23,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from depi.burnin import Seeding, preconditioner, seed_by_relaxation
+from depi.burnin import Seeding, add_to_metric, averaged_preconditioner, preconditioner, seed_by_relaxation
 from depi.kernels import KERNELS
 from depi.kernels.record import Recorder
 from depi.moments import Moments
 from depi.problem import Problem, random_start
-from depi.schedule import SamplerSettings, check_int, phases
+from depi.schedule import SamplerSettings, check_int, metric_points, phases
 
 __all__ = ["ChainState", "Progress", "SamplerSettings", "Trace", "init_state", "sample"]
 
@@ -205,6 +205,8 @@ def sample(
     t_start = time.perf_counter()
     t_report = t_start
     done = start
+    collect, refresh = metric_points(settings)
+    metric_at = sorted(set(collect) | ({refresh} if refresh is not None else set()))
     for phase in phases(settings):
         end = stop if phase.stop is None else min(stop, phase.stop)
         if done >= end:
@@ -221,11 +223,20 @@ def sample(
                 # End the block where the running moments are to be copied out.
                 next_copy = burnin + ((max(done, burnin) - burnin) // moments_every + 1) * moments_every
                 n = min(n, next_copy - done)
+            if phase.name == "warm-up":
+                # End the block where the warm-up's mass matrix takes in a state or is made.
+                n = min([n] + [t - done for t in metric_at if t > done])
             t0 = time.perf_counter()
             kernel.run(problem.model.kernels, problem.target, settings, sched, path, params,
                        state.kernels[phase.kernel], rng, done, n, rec)  # fmt: skip
             elapsed = time.perf_counter() - t0
             done += n
+            if phase.name == "warm-up" and done in metric_at:
+                rows = kernel.preconditioned_rows(problem.target)
+                if done in collect:
+                    state.kernels[phase.kernel] = add_to_metric(problem, path, params, state.kernels[phase.kernel], rows)
+                if done == refresh:
+                    state.kernels[phase.kernel] = averaged_preconditioner(state.kernels[phase.kernel])
             if moments_every > 0 and done > burnin and (done - burnin) % moments_every == 0:
                 mom = state.moments
                 trace.mom_sweep[n_mom] = done - 1

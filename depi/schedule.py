@@ -113,6 +113,13 @@ class SamplerSettings:
         while recording), in place of ``hmc_leapfrog``, so that a longer window or more
         components, which adapt eps0 down, do not shorten the trajectories. 0:
         ``hmc_leapfrog`` steps. The seeding's tempered transitions use ``hmc_leapfrog``.
+    hmc_metric_states : int
+        0: the mass matrix is the Gauss-Newton Hessian at the minimum nearest the chain
+        throughout. n > 0: halfway through the warm-up it becomes the Gauss-Newton Hessian
+        averaged over n states of the chain (at most ``hmc_warmup`` / 4 of them, none
+        without a warm-up of 4 transitions), evenly spaced in the warm-up's second quarter
+        (:func:`metric_points`): the typical set, where the chain is, not the minimum; the
+        step goes on adapting to it for the warm-up's second half.
     """
 
     beta0: float = 0.01
@@ -139,6 +146,7 @@ class SamplerSettings:
     hmc_adapt_every: int = 20
     hmc_target_accept: float = 0.8
     hmc_trajectory: float = 0.0
+    hmc_metric_states: int = 0
 
     def __post_init__(self):
         if not isinstance(self.kernel, str) or self.kernel not in KERNELS:
@@ -148,6 +156,7 @@ class SamplerSettings:
         for name in ("relax_starts", "relax_ladder", "hmc_leapfrog", "hmc_adapt_every"):
             check_int(name, getattr(self, name), 1)
         check_int("hmc_warmup", self.hmc_warmup, 0)
+        check_int("hmc_metric_states", self.hmc_metric_states, 0)
         check_int("relax_transitions", self.relax_transitions, 0)
         if not isinstance(self.relax_method, str) or self.relax_method not in RELAX_METHODS:
             raise ValueError(f"relax_method: must be one of {list(RELAX_METHODS)}, got {self.relax_method!r}")
@@ -210,6 +219,23 @@ def estimated_seconds(settings: SamplerSettings, sites: int, start: int, stop: i
                    + sites * (2 * D) ** 2 * FACTOR_SECONDS_PER_MAC)  # fmt: skip
         seconds += settings.relax_starts * settings.relax_ladder * rung
     return seconds
+
+
+def metric_points(settings: SamplerSettings) -> tuple[tuple[int, ...], int | None]:
+    """(collect, refresh): the transitions after which a gradient kernel's warm-up adds
+    the Gauss-Newton Hessian at the chain's state to its running sum (``hmc_metric_states``
+    of them, at most W/4, evenly spaced in the warm-up's second quarter (W/4, W/2]), and
+    the one after which the average becomes the mass matrix (W/2); ((), None) without
+    ``hmc_metric_states`` or a warm-up of at least 4 (the Hessian at the minimum throughout). Counted like
+    :attr:`Phase.start`: the chain has done that many transitions."""
+    warm = next((p for p in phases(settings) if p.name == "warm-up"), None)
+    W = 0 if warm is None else warm.stop - warm.start
+    q = W // 4
+    n = min(int(settings.hmc_metric_states), q)  # distinct transitions of the second quarter
+    if n == 0:
+        return (), None
+    collect = tuple(warm.start + q + (i * (W // 2 - q)) // n + 1 for i in range(n))
+    return collect, warm.start + W // 2
 
 
 def phases(settings: SamplerSettings) -> list[Phase]:

@@ -87,6 +87,8 @@ LAYOUT_CHANGES = {
        "(kernel/<name>/energy, for E-BFMI)",
     6: "the trace holds each thinned sample's energy H and divergence flag (trace/sample_energy, "
        "trace/sample_diverging; NaN and False for Metropolis)",
+    7: "a gradient kernel's checkpoint state holds the warm-up's running sum of Gauss-Newton Hessians "
+       "(kernel/<name>/metric_band, metric_border, metric_count; hmc_metric_states)",
 }
 LAYOUT_VERSION = max(LAYOUT_CHANGES)
 

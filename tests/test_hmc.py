@@ -129,3 +129,56 @@ def test_an_integration_time_takes_ceil_of_it_over_the_adapted_step():
     assert hmc.leapfrog_steps(8, 1.6, eps0) == steps and hmc.leapfrog_steps(8, 0.0, eps0) == 8
     assert hmc.transition_seconds(SamplerSettings(**common, hmc_trajectory=1.6), 100, 8) == pytest.approx(
         8 * hmc.leapfrog_seconds(100, 8))
+
+
+def test_warmup_metric_is_the_average_of_the_gauss_newton_hessians_at_its_states():
+    """hmc_metric_states n: after the warm-up's transitions metric_points() names, the
+    Gauss-Newton Hessian at the chain's state is added up; halfway through the warm-up
+    the mass matrix becomes the factor of their average (checked densely against the
+    Hessians at the states the chain had there), and it stays fixed from then on, through
+    the recording; a run split at those very transitions is the same chain."""
+    from depi.gauss_newton import gauss_newton_matrix
+    from depi.schedule import metric_points
+
+    problem = random_problem("lorenz96", 6, 12, 8)  # (with other seeds F sits at its bound 0 and no move is accepted)
+    cfg = SamplerSettings(kernel="hmc", burnin="relax", relax_starts=1, relax_ladder=3, relax_transitions=5,
+                          hmc_warmup=40, hmc_trajectory=1.6, hmc_metric_states=3, thin=1)  # fmt: skip
+    collect, refresh = metric_points(cfg)
+    assert collect == (11, 14, 17) and refresh == 20
+    state = init_state(problem, cfg, 3)
+    at_minimum = None
+    states = []
+    for stop in (*collect, refresh, cfg.burnin_sweeps, 90):
+        sample(problem, cfg, state, stop - state.sweep)
+        k = state.kernels["hmc"]
+        if stop == collect[0]:
+            at_minimum = dense_from_factor(k.band, k.border)
+        if stop in collect:
+            states.append((state.path.copy(), state.params.copy()))
+            assert k.metric_count[0] == len(states)
+        if stop == refresh:
+            mats = [gauss_newton_matrix(problem, p, q) for p, q in states]
+            N = (problem.m + 1) * problem.D
+            dense = []
+            for band, border in mats:
+                A = dense_from_factor(band, np.vstack([border[:N], np.zeros((problem.K, problem.K))]))
+                A = np.tril(A) + np.tril(A, -1).T  # the stored lower band and border, symmetric
+                A[N:, N:] = border[N:]
+                dense.append(A)
+            L = dense_from_factor(k.band, k.border)
+            np.testing.assert_allclose(L @ L.T, np.mean(dense, axis=0), rtol=1e-10, atol=1e-10 * np.abs(dense[0]).max())
+            assert k.metric_count[0] == 0 and k.metric_band.size == 0  # the sum is emptied
+            assert np.abs(L - at_minimum).max() > 1e-3  # not the Hessian at the minimum any more
+            fixed = L
+        if stop > refresh:
+            np.testing.assert_array_equal(dense_from_factor(k.band, k.border), fixed)
+    whole = init_state(problem, cfg, 3)
+    sample(problem, cfg, whole, 90)
+    np.testing.assert_array_equal(whole.path, state.path)
+    np.testing.assert_array_equal(whole.kernels["hmc"].band, state.kernels["hmc"].band)
+    # A warm-up too short for n states takes one in each of its second quarter's transitions.
+    assert metric_points(SamplerSettings(kernel="hmc", burnin="relax", hmc_warmup=8, hmc_metric_states=20)) == ((3, 4), 4)
+    assert metric_points(SamplerSettings(kernel="hmc", burnin="relax", hmc_warmup=3, hmc_metric_states=20)) == ((), None)
+    assert metric_points(SamplerSettings(kernel="hmc", burnin="relax", hmc_warmup=40, hmc_metric_states=0)) == ((), None)
+    with pytest.raises(ValueError, match="hmc_metric_states: must be an integer >= 0"):
+        SamplerSettings(kernel="hmc", hmc_metric_states=-1)

@@ -90,16 +90,23 @@ class State(NamedTuple):
     band: np.ndarray  # (N, 2D) factor of the mass matrix (empty until its phase starts)
     border: np.ndarray  # (N + K, K)
     energy: np.ndarray  # (5,) recorded transitions: count, last H, sum of (H_t - H_t-1)^2, mean, sum of squares about it
+    # The warm-up's sum of Gauss-Newton Hessians at the chain's states (hmc_metric_states;
+    # depi.gauss_newton.gauss_newton_matrix storage; empty before the first and after the
+    # mass matrix is made from it) and how many it holds.
+    metric_band: np.ndarray
+    metric_border: np.ndarray
+    metric_count: np.ndarray
 
 
 DIMS = {"step": ("scalar",), "accepted": ("scalar",), "band": ("site", "band"),
-        "border": ("site_or_parameter", "parameter"), "energy": ("energy_sum",)}  # fmt: skip
+        "border": ("site_or_parameter", "parameter"), "energy": ("energy_sum",), "metric_band": ("site", "band"),
+        "metric_border": ("site_or_parameter", "parameter"), "metric_count": ("scalar",)}  # fmt: skip
 
 
 def init(problem, settings) -> State:
     """eps0 = ``hmc_step``; the mass matrix is built when the kernel's phase starts."""
     return State(np.full(1, float(settings.hmc_step)), np.zeros(1, np.int64), np.zeros((0, 0)), np.zeros((0, 0)),
-                 np.zeros(5))  # fmt: skip
+                 np.zeros(5), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(1, np.int64))  # fmt: skip
 
 
 def tuning(settings, state: State) -> dict:
@@ -121,9 +128,12 @@ def gradient_settings(settings, leapfrog: int, trajectory: float = 0.0) -> str:
     method = {"lbfgs": "L-BFGS-B", "gn": "damped Gauss-Newton"}.get(settings.relax_method, settings.relax_method)
     steps = (f"ceil({trajectory:g} / eps0) leapfrog steps per transition (integration time {trajectory:g})"
              if trajectory > 0 else f"{leapfrog} leapfrog step{'s' if leapfrog != 1 else ''} per transition")
+    n = int(settings.hmc_metric_states)
+    later = (f", then halfway through the warm-up the Gauss-Newton Hessian averaged over {n} of the chain's states "
+             "in its second quarter" if n > 0 else "")
     return (f"{steps}; mass matrix: the Gauss-Newton "
             f"Hessian of A0 at the minimum nearest the chain when the kernel's first phase starts ({method} to "
-            f"|grad A0| < {settings.relax_gtol:g}); step eps0 = {settings.hmc_step:g} initially, drawn in eps0 (1 +- "
+            f"|grad A0| < {settings.relax_gtol:g}){later}; step eps0 = {settings.hmc_step:g} initially, drawn in eps0 (1 +- "
             f"{settings.hmc_jitter:g}) each transition, adapted every {settings.hmc_adapt_every} transitions of the "
             f"warm-up towards acceptance {settings.hmc_target_accept:g} (gain {settings.adapt_gain:g}), frozen while "
             "recording")  # fmt: skip

@@ -202,6 +202,11 @@ properties:
         minimum: 0
         default: 0
         description: "kernel hmc: the integration time of a transition; its leapfrog steps are ceil(hmc_trajectory / eps0) for the adapted step eps0 (config.yaml: 2.4, i.e. 12 steps of 0.2); 0: hmc_leapfrog steps"
+      hmc_metric_states:
+        type: integer
+        minimum: 0
+        default: 0
+        description: "kernels hmc, mala: halfway through the warm-up the mass matrix becomes the Gauss-Newton Hessian averaged over this many states of the chain in the warm-up's second quarter (at most hmc_warmup / 4), the step adapting to it for the second half (config.yaml: 20); 0: the Hessian at the minimum nearest the chain throughout"
   run:
     type: object
     additionalProperties: false
