@@ -2,8 +2,9 @@
 Levenberg-Marquardt relaxation's linear solves.
 
 H = J^T diag(beta Rf_b) J + diag(measurement curvature) + ridge I, J = dg/dz, is banded
-in the path (bandwidth 2D - 1, from the model's ``reads``) with a dense border for the
-parameters; :func:`gauss_newton_factor` assembles it (the model's jitted kernel) and
+in the path (time-major, the components within a row in the order of
+:func:`depi.kernels.banded.band_order`: bandwidth D + the widest residual's spread, from
+the model's ``reads``) with a dense border for the parameters; :func:`gauss_newton_factor` assembles it (the model's jitted kernel) and
 factors it (:mod:`depi.kernels.banded`), :func:`solve` applies H^-1.
 """
 
@@ -26,8 +27,8 @@ def gauss_newton_matrix(problem: Problem, path, params, ridge: float = 0.0, beta
     :func:`factor`'s input: A's lower band, and ``border`` (N + K, K) with B in its first N
     rows and C in its last K. Sums of these are the Hessian summed (the warm-up's
     averaged mass matrix, :func:`depi.sampler.sample`)."""
-    N, D, K = (problem.m + 1) * problem.D, problem.D, problem.K
-    band = np.zeros((N, 2 * D))
+    N, K = (problem.m + 1) * problem.D, problem.K
+    band = np.zeros((N, problem.band[1] + 1))
     border = np.zeros((N + K, K))
     C = np.zeros((K, K))
     target = problem.target._replace(Rf=float(beta * problem.target.Rf))
@@ -56,9 +57,28 @@ def factor(band: np.ndarray, border: np.ndarray):
 
 
 
-def solve(band: np.ndarray, border: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """H^-1 v for the factor (band, border) of H (a new array)."""
-    out = np.array(v, dtype=np.float64)
+def solve(band: np.ndarray, border: np.ndarray, v: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """H^-1 v for the factor (band, border) of H, with v and the result (new) in the
+    natural order (path.ravel(), params) and the band in ``order``
+    (:attr:`depi.kernels.common.Target.order`)."""
+    v = np.asarray(v, dtype=np.float64)
+    N, K = band.shape[0], border.shape[1]
+    D = order.size
+    out = np.empty_like(v)
+    out[:N].reshape(-1, D)[:, order] = v[:N].reshape(-1, D)
+    out[N:] = v[N:]
     solve_lower(columns(band), border, out)
     solve_upper(rows_forward(band), border, out)
-    return out
+    result = np.empty_like(out)
+    result[:N].reshape(-1, D)[:] = out[:N].reshape(-1, D)[:, order]
+    result[N:] = out[N:]
+    return result
+
+
+def to_band(problem: Problem) -> np.ndarray:
+    """(N + K,) int64: the band's index of each value of z = (path.ravel(), params), so
+    that a matrix H_band over the band's order is H = H_band[np.ix_(idx, idx)] over z."""
+    m1, D = problem.m + 1, problem.D
+    order = problem.target.order
+    idx = (np.arange(m1)[:, None] * D + order[None, :]).ravel()
+    return np.concatenate([idx, m1 * D + np.arange(problem.K)])

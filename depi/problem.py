@@ -15,6 +15,7 @@ from functools import cached_property
 
 import numpy as np
 
+from depi.kernels.banded import band_order
 from depi.kernels.common import MEASUREMENTS, Target
 from depi.models.base import Model
 
@@ -257,7 +258,13 @@ class Problem:
         scalar = isinstance(self.Rf, float)
         return Target(self.y0, self.obs.mask, self.observed, self.reads, self.touch, self.ntouch, self.lo, self.hi,
                       self.Rm_array, self.Rf if scalar else 1.0, np.ones(self.D) if scalar else self.Rf_array,
-                      self.inputs, 0.5 * self.dt, int(self.kind))  # fmt: skip
+                      self.inputs, 0.5 * self.dt, int(self.kind), self.band[0])  # fmt: skip
+
+    @cached_property
+    def band(self) -> tuple[np.ndarray, int]:
+        """(order, w): the components' order within a time row of the mass matrix's band
+        and its lower bandwidth (:func:`depi.kernels.banded.band_order`)."""
+        return band_order(self.reads)
 
     @cached_property
     def Rm_array(self) -> np.ndarray:

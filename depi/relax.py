@@ -170,7 +170,7 @@ def _gauss_newton(problem: Problem, path, params, gtol, ftol, max_evals, beta=1.
         if np.linalg.norm(g) < gtol:
             break
         band, border = gauss_newton_factor(problem, path, params, ridge=lam, beta=beta)
-        step = solve(band, border, g)
+        step = solve(band, border, g, problem.target.order)
         step[n:][held] = 0.0
         alpha, accepted = 1.0, False
         while alpha > 1e-6 and evals < max_evals:

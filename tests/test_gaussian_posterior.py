@@ -37,22 +37,27 @@ WEIGHTS = {"equal": (4.0, 4.0), "per-component": ((4.0, 1.0, 9.0, 2.5), (4.0, 16
 # samples that tail in its model-error coordinates (depi.kernels.tail). (Leaving a
 # component unobserved throughout makes this posterior so ill-conditioned, condition
 # number > 1e3, that single-site moves need far longer runs than a test can afford.)
-PATTERNS = {"even": 10, "tail": 6}
+# "wide": the "even" pattern with D = 12 components, where the mass matrix's band orders
+# them otherwise than 0 .. D-1 (depi.kernels.banded.band_order: w = 17, not 23).
+PATTERNS = {"even": (4, 10), "tail": (4, 6), "wide": (12, 10)}
 CASES = [(k, w, "even") for k in ("metropolis", "hmc", "mala") for w in WEIGHTS] + [("hmc", w, "tail") for w in WEIGHTS]
-CASES += [("hmc_T", "per-component", "even"), ("hmc_T", "equal", "tail")]
+CASES += [("hmc_T", "per-component", "even"), ("hmc_T", "equal", "tail"), ("hmc_T", "equal", "wide")]
 
 
 @pytest.fixture(scope="module", params=CASES, ids="-".join)
 def run(request):
-    D, m = 4, 10
+    m = 10
     rng = np.random.default_rng(11)
     kernel, weights, pattern = request.param
+    D, last = PATTERNS[pattern]
     mask = np.zeros((m + 1, D), bool)
-    mask[: PATTERNS[pattern] + 1 : 2, :] = True
+    mask[: last + 1 : 2, :] = True
     y = rng.normal(1.0, 1.0, size=(m + 1, D))
     Rm, Rf = WEIGHTS[weights]
     problem = Problem(get_model("linear"), Observations(np.where(mask, y, np.nan), mask, 0.3), Rm=Rm, Rf=Rf,
                       measurement="gaussian")
+    if pattern == "wide":
+        assert problem.band[1] == 17 and not np.array_equal(problem.target.order, np.arange(D))
     settings, record = KERNELS[kernel]
     cfg = SamplerSettings(**settings)
     seeds = np.random.SeedSequence(5).spawn(CHAINS)

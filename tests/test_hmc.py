@@ -8,6 +8,7 @@ import pytest
 from conftest import random_problem
 
 from depi.burnin import gauss_newton_factor
+from depi.gauss_newton import solve, to_band
 from depi.kernels import banded, hmc
 from depi.relax import relax
 from depi.sampler import SamplerSettings, init_state, sample
@@ -75,17 +76,47 @@ def fd_hessian(problem, path, params, h=1e-5):
 
 
 def gauss_newton_dense(problem, path, params):
+    """The factored Gauss-Newton Hessian over z = (path.ravel(), params) (the band holds it
+    in its own order of the components, depi.gauss_newton.to_band)."""
     band, border = gauss_newton_factor(problem, path, params)
     L = dense_from_factor(band, border)
-    return L @ L.T
+    idx = to_band(problem)
+    return (L @ L.T)[np.ix_(idx, idx)]
 
 
 def test_gauss_newton_is_the_hessian_of_a_linear_model():
-    problem = random_problem("linear", 4, 6, 3, Rm=4.0, Rf=9.0)
+    """With D = 12 the band holds the components in another order than 0 .. D-1
+    (band_order), so this checks that order too: the finite differences are over z in its
+    natural order. ``solve`` takes and gives z in that order."""
+    problem = random_problem("linear", 12, 6, 3, Rm=4.0, Rf=9.0)
+    assert not np.array_equal(problem.target.order, np.arange(12))
     rng = np.random.default_rng(0)
-    path, params = rng.normal(size=(7, 4)), np.array([0.3])
+    path, params = rng.normal(size=(7, 12)), np.array([0.3])
     H = fd_hessian(problem, path, params)
     np.testing.assert_allclose(gauss_newton_dense(problem, path, params), H, rtol=1e-6, atol=1e-6 * np.abs(H).max())
+    v = rng.normal(size=H.shape[0])
+    band, border = gauss_newton_factor(problem, path, params)
+    np.testing.assert_allclose(solve(band, border, v, problem.target.order), np.linalg.solve(H, v), rtol=1e-6,
+                               atol=1e-6 * np.abs(np.linalg.solve(H, v)).max())  # fmt: skip
+
+
+def test_band_order_narrows_a_cyclic_coupling_and_keeps_the_natural_order_otherwise():
+    """Lorenz96's g_0 reads components D-2, D-1, 0, 1: in the natural order the band is
+    2D - 1 wide, in the reverse Cuthill-McKee order D + 8; where that gains nothing (small
+    D, the neuron model, whose F_V reads every component) the natural order stays."""
+    from depi.kernels.banded import band_order
+    from depi.models import lorenz96, nakl
+
+    for D in (20, 40, 200):
+        order, w = band_order(lorenz96.reads(D))
+        assert w == D + 8 and sorted(order) == list(range(D))
+        stencils = [np.unique(np.concatenate([[b], lorenz96.reads(D)[b]])) for b in range(D)]
+        assert D + max(np.ptp(order[S]) for S in stencils) == w
+    for reads in (lorenz96.reads(6), nakl.reads(4), np.arange(5)[:, None]):
+        order, w = band_order(reads)
+        D = reads.shape[0]
+        assert np.array_equal(order, np.arange(D))
+        assert w == (D if reads.shape[1] == 1 else 2 * D - 1)
 
 
 def test_gauss_newton_is_close_to_the_hessian_at_a_lorenz96_minimum():

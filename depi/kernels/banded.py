@@ -13,11 +13,45 @@ triangular solves read L_A in two other layouts made from it once per factor
 (:func:`columns` for the forward solve, :func:`rows_forward` for the backward one), in
 which both are contiguous vector updates.
 Cost: factor O(N w^2), each triangular solve O(N w). Not model-specific: plain jit.
+
+The band's order of the path values (:func:`band_order`): time-major, and within a time
+row the components in an order that keeps the components of each residual g_b close,
+which sets w. Lorenz96's F_b reads b-2 .. b+1 cyclically, so in the natural order g_0
+couples components 0 and D-1 and w = 2D - 1; in the reverse Cuthill-McKee order of that
+coupling w = D + 8.
 """
 
 import numpy as np
 
 from depi._jit import jit
+
+
+def band_order(reads: np.ndarray) -> tuple[np.ndarray, int]:
+    """(order, w): ``order[a]``, the position of component a within a time row of the
+    band (flat index n D + order[a]), and the lower bandwidth w of the Gauss-Newton
+    Hessian in that order. Residual g_b(n) couples the values of its stencil S_b = {b} and
+    the components F_b reads, at n and n + 1, so w = D + max_b (spread of S_b's positions).
+    The reverse Cuthill-McKee order of the components' coupling graph (scipy) where it
+    narrows the band, else the natural order (kept on a tie: the same factor bit for bit)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+    reads = np.asarray(reads, dtype=np.int64)
+    D = reads.shape[0]
+    stencils = [np.unique(np.concatenate([[b], reads[b]])) for b in range(D)]
+
+    def width(order):
+        return D + max(int(order[S].max() - order[S].min()) for S in stencils)
+
+    natural = np.arange(D, dtype=np.int64)
+    rows = np.concatenate([np.repeat(S, S.size) for S in stencils])
+    cols = np.concatenate([np.tile(S, S.size) for S in stencils])
+    graph = coo_matrix((np.ones(rows.size), (rows, cols)), shape=(D, D)).tocsr()
+    perm = reverse_cuthill_mckee(graph, symmetric_mode=True)
+    rcm = np.empty(D, dtype=np.int64)
+    rcm[perm] = np.arange(D)
+    order = rcm if width(rcm) < width(natural) else natural
+    return order, width(order)
 
 
 @jit

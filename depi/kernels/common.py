@@ -30,7 +30,9 @@ class Target(NamedTuple):
     Rf : the model weight's scale (beta Rf while annealing) and wf : (D,) each
     component's share, so g_b's weight is Rf wf_b (a scalar Rf is that Rf with wf = 1,
     which changes no bit);  u : (m+1, U) known inputs at the grid times;
-    hdt : dt / 2;  kind : :data:`GAUSSIAN` or :data:`LORENTZIAN`.
+    hdt : dt / 2;  kind : :data:`GAUSSIAN` or :data:`LORENTZIAN`;  order : (D,) int64,
+    the position of each component within a time row of the gradient kernels' flat
+    coordinates and mass-matrix band (:func:`depi.kernels.banded.band_order`).
     """
 
     y: np.ndarray
@@ -47,6 +49,7 @@ class Target(NamedTuple):
     u: np.ndarray
     hdt: float
     kind: int
+    order: np.ndarray
 
 
 class Leapfrog(NamedTuple):

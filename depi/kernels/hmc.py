@@ -1,8 +1,9 @@
 """Kernel: Hamiltonian Monte Carlo on the whole path and parameters at once,
 preconditioned by the Gauss-Newton Hessian of A0 (see :mod:`depi._jit`).
 
-With z = (path in time-major order, parameters) and a fixed factor H = L L^T of the
-Gauss-Newton Hessian
+With z = (path in time-major order, the components within a row in the band's order
+:attr:`Target.order <depi.kernels.common.Target>`, parameters) and a fixed factor
+H = L L^T of the Gauss-Newton Hessian
 
     H = J^T diag(Rf_b) J + diag(measurement curvature),   J = dg/dz,
 
@@ -186,7 +187,7 @@ def gauss_newton(path, params, target, ridge, band, border, C):
     (:mod:`depi.kernels.banded`): ``band : (N, 2D)``, ``border : (N + K, K)`` (B in the
     first N rows), ``C : (K, K)``. ``ridge`` is added to the diagonal."""
     y, mask, reads, Rm, Rf, hdt, kind = target.y, target.mask, target.reads, target.Rm, target.Rf, target.hdt, target.kind
-    u, wf = target.u, target.wf
+    u, wf, order = target.u, target.wf, target.order
     m1, D = path.shape
     R = reads.shape[1]
     K = params.shape[0]
@@ -217,7 +218,7 @@ def gauss_newton(path, params, target, ridge, band, border, C):
                     else:
                         c = b
                         v = -1.0 if t == 0 else 1.0
-                    col = (n + t) * D + c
+                    col = (n + t) * D + order[c]
                     found = False
                     for j in range(nnz):
                         if cols[j] == col:
@@ -244,10 +245,10 @@ def gauss_newton(path, params, target, ridge, band, border, C):
         for a in range(D):
             if mask[n, a]:
                 if kind == GAUSSIAN:
-                    band[n * D + a, 0] += Rm[a]
+                    band[n * D + order[a], 0] += Rm[a]
                 else:  # Lorentzian: the Gauss-Newton part of its curvature
                     r = path[n, a] - y[n, a]
-                    band[n * D + a, 0] += 4.0 * Rm[a] / (1.0 + 0.5 * Rm[a] * r * r)
+                    band[n * D + order[a], 0] += 4.0 * Rm[a] / (1.0 + 0.5 * Rm[a] * r * r)
     for i in range(N):
         band[i, 0] += ridge
     for k in range(K):
@@ -258,18 +259,19 @@ def energy_gradient(z, work, target, gz):
     """A0 and its gradient ``gz`` at the flat point z (through the workspace's path and
     parameters, :func:`hmc_workspace`)."""
     path, params, Fc, g, dx, dp, gpath, gparams = work[:8]
+    order = target.order
     m1, D = path.shape
     K = params.shape[0]
     N = m1 * D
     for n in range(m1):
         for a in range(D):
-            path[n, a] = z[n * D + a]
+            path[n, a] = z[n * D + order[a]]
     for k in range(K):
         params[k] = z[N + k]
     a0 = gradient_into(path, params, target, Fc, g, dx, dp, gpath, gparams)
     for n in range(m1):
         for a in range(D):
-            gz[n * D + a] = gpath[n, a]
+            gz[n * D + order[a]] = gpath[n, a]
     for k in range(K):
         gz[N + k] = gparams[k]
     return a0
@@ -293,9 +295,10 @@ def hmc_start(path, params, target, work):
     K = params.shape[0]
     N = m1 * D
     zc, gc, a_cur = work[9], work[11], work[14]
+    order = target.order
     for n in range(m1):
         for a in range(D):
-            zc[n * D + a] = path[n, a]
+            zc[n * D + order[a]] = path[n, a]
     for k in range(K):
         zc[N + k] = params[k]
     a_cur[0] = energy_gradient(zc, work, target, gc)
@@ -379,9 +382,10 @@ def hmc_diverging(inside, dH):
     return inside and not (-np.inf < dH <= MAX_DELTA_H)
 
 
-def hmc_commit(path, params, work, accepted, a_new, h_end):
+def hmc_commit(path, params, work, accepted, a_new, h_end, order):
     """Keep the proposal (z, gz, its A0) if ``accepted``, note the energy ``h_end`` of the
-    transition, and write the current point into ``path``, ``params``."""
+    transition, and write the current point into ``path``, ``params`` (``order``: the
+    flat coordinates' order, :attr:`depi.kernels.common.Target.order`)."""
     m1, D = path.shape
     K = params.shape[0]
     N = m1 * D
@@ -394,7 +398,7 @@ def hmc_commit(path, params, work, accepted, a_new, h_end):
             gc[i] = gz[i]
     for n in range(m1):
         for a in range(D):
-            path[n, a] = zc[n * D + a]
+            path[n, a] = zc[n * D + order[a]]
     for k in range(K):
         params[k] = zc[N + k]
 
@@ -410,7 +414,7 @@ def hmc_transition(path, params, state, target, leap, rng, work):
     accepted = hmc_metropolis(inside, dH, rng)
     if accepted:
         h_end = a_new + 0.5 * kinetic1
-    hmc_commit(path, params, work, accepted, a_new, h_end)
+    hmc_commit(path, params, work, accepted, a_new, h_end, target.order)
     return accepted, hmc_diverging(inside, dH)
 
 
@@ -507,7 +511,7 @@ def hmc_tail_run(path, params, state, target, head, sched, leap, rng, s0, n_iter
             for n in range(n0 + 1, m1):
                 for a in range(D):
                     path[n, a] = trial[n, a]
-        hmc_commit(hpath, params, work, accepted, a_new, h_end)
+        hmc_commit(hpath, params, work, accepted, a_new, h_end, head.order)
         for n in range(n0 + 1):
             for a in range(D):
                 path[n, a] = hpath[n, a]

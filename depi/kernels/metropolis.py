@@ -135,7 +135,7 @@ def param_delta(path, params, g, target, half_bRf, k, p_new, Fs, gs):
 
 def metropolis_run(path, params, state, target, sched, rng, s0, n_sweeps, rec):
     """Sweeps s0 .. s0 + n_sweeps - 1: ``path``, ``params``, ``state`` and ``rec`` in place."""
-    y, mask, observed, reads, touch, ntouch, lo, hi, Rm, Rf, wf, u, hdt, kind = target
+    y, mask, observed, reads, touch, ntouch, lo, hi, Rm, Rf, wf, u, hdt, kind, _ = target
     step_path, step_params, acc_path, acc_params = state
     acc_window = rec.acc_window
     m1, D = path.shape
