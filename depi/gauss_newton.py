@@ -41,7 +41,7 @@ def gauss_newton_matrix(problem: Problem, path, params, ridge: float = 0.0, beta
 def factor(band: np.ndarray, border: np.ndarray):
     """(band, border): the factor of the matrix :func:`gauss_newton_matrix` stores (new
     arrays; the input is left as it is)."""
-    N, K = band.shape[0], border.shape[1]
+    N = band.shape[0]
     band, C = band.copy(), border[N:].copy()
     border = border.copy()
     border[N:] = 0.0
@@ -55,14 +55,12 @@ def factor(band: np.ndarray, border: np.ndarray):
     return band, border
 
 
-
-
 def solve(band: np.ndarray, border: np.ndarray, v: np.ndarray, order: np.ndarray) -> np.ndarray:
     """H^-1 v for the factor (band, border) of H, with v and the result (new) in the
     natural order (path.ravel(), params) and the band in ``order``
     (:attr:`depi.kernels.common.Target.order`)."""
     v = np.asarray(v, dtype=np.float64)
-    N, K = band.shape[0], border.shape[1]
+    N = band.shape[0]
     D = order.size
     out = np.empty_like(v)
     out[:N].reshape(-1, D)[:, order] = v[:N].reshape(-1, D)
