@@ -21,11 +21,15 @@ KERNELS = [
     # an integration time: the leapfrog count follows the step adapted across the chunks
     dict(kernel="hmc", burnin="relax", relax_starts=2, relax_ladder=3, relax_transitions=5, hmc_warmup=450,
          hmc_trajectory=0.9),
+    # config.yaml's: the mass matrix remade from warm-up states (a chunk ends at one of them, 124, and where the
+    # average is made, 225: depi.schedule.metric_points)
+    dict(kernel="hmc", burnin="relax", relax_starts=2, relax_ladder=3, relax_transitions=5, hmc_warmup=450,
+         hmc_leapfrog=3, hmc_metric_states=20),
 ]
 
 
 @pytest.mark.parametrize("kernel", KERNELS, ids=lambda k: f"{k['kernel']}-{k['burnin']}-{k.get('relax_transitions')}"
-                         + ("-T" if k.get("hmc_trajectory") else ""))
+                         + ("-T" if k.get("hmc_trajectory") else "") + ("-metric" if k.get("hmc_metric_states") else ""))
 def test_chunked_run_is_bit_identical(tmp_path, kernel):
     problem = random_problem("lorenz96", 8, 12, 21, measurement="lorentzian")
     cfg = SamplerSettings(adapt_every=25, thin=7, end_stride=3, trace_stride=11, hmc_adapt_every=10, **kernel)
@@ -36,8 +40,13 @@ def test_chunked_run_is_bit_identical(tmp_path, kernel):
 
     state = init_state(problem, cfg, 99)
     # Chunk boundaries inside annealing, across the end of burn-in, between thinning
-    # strides, trace points and adaptation windows.
-    bounds = [0, 123, 301, 449, 450, 451, 777, total]
+    # strides, trace points and adaptation windows (and at the warm-up's mass-matrix points).
+    bounds = [0, 123, 124, 225, 301, 449, 450, 451, 777, total]
+    if cfg.hmc_metric_states:
+        from depi.schedule import metric_points
+
+        collect, refresh = metric_points(cfg)
+        assert 124 in collect and refresh == 225
     traces = []
     for k, (start, stop) in enumerate(zip(bounds[:-1], bounds[1:])):
         traces.append(sample(problem, cfg, state, stop - start))

@@ -158,6 +158,7 @@ def test_an_integration_time_takes_ceil_of_it_over_the_adapted_step():
     assert not np.array_equal(ta.samples_path, tb.samples_path)
     steps = int(np.ceil(1.6 / eps0 - 1e-9))
     assert hmc.leapfrog_steps(8, 1.6, eps0) == steps and hmc.leapfrog_steps(8, 0.0, eps0) == 8
+    assert hmc.leapfrog_steps(8, 2.4, 1e-9) == hmc.MAX_LEAPFROG == 1024  # a collapsed step: bounded work
     assert hmc.transition_seconds(SamplerSettings(**common, hmc_trajectory=1.6), 100, 8) == pytest.approx(
         8 * hmc.leapfrog_seconds(100, 8))
 

@@ -81,6 +81,10 @@ NS_PER_SITE_STEP = 60.0
 NS_PER_BAND_ENTRY = 2.6
 #: A transition whose energy error exceeds this diverged (NumPyro's and Stan's default).
 MAX_DELTA_H = 1000.0
+#: The most leapfrog steps a transition with an integration time takes (NUTS's 2^10 at its
+#: default tree depth): where the step has collapsed, ceil(T / eps0) would be unbounded
+#: work per transition; the summary warns of the collapse.
+MAX_LEAPFROG = 1024
 
 
 class State(NamedTuple):
@@ -307,12 +311,12 @@ def hmc_start(path, params, target, work):
 @inline
 def leapfrog_steps(n_leap, traj, eps0):
     """Leapfrog steps of a transition: ``n_leap``, or with an integration time ``traj`` > 0
-    (``hmc_trajectory``) ceil(traj / eps0), at least 1: a fixed time however far the
-    warm-up adapts eps0 (Stan's static HMC, its ``int_time``). eps0 is fixed while
+    (``hmc_trajectory``) ceil(traj / eps0), at least 1 and at most :data:`MAX_LEAPFROG`: a
+    fixed time however far the warm-up adapts eps0 (Stan's static HMC, its ``int_time``). eps0 is fixed while
     recording, and with it the number of steps, so the recorded kernel is one fixed kernel."""
     if traj <= 0.0:
         return n_leap
-    return max(1, int(np.ceil(traj / eps0 - 1e-9)))
+    return max(1, min(MAX_LEAPFROG, int(np.ceil(traj / eps0 - 1e-9))))
 
 
 def hmc_propose(state, target, leap, rng, work):

@@ -201,7 +201,7 @@ properties:
         type: number
         minimum: 0
         default: 0
-        description: "kernel hmc: the integration time of a transition; its leapfrog steps are ceil(hmc_trajectory / eps0) for the adapted step eps0 (config.yaml: 2.4, i.e. 12 steps of 0.2); 0: hmc_leapfrog steps"
+        description: "kernel hmc: the integration time of a transition; its leapfrog steps are ceil(hmc_trajectory / eps0) for the adapted step eps0, at most 1024 (config.yaml: 2.4, i.e. 12 steps of 0.2); 0: hmc_leapfrog steps"
       hmc_metric_states:
         type: integer
         minimum: 0
