@@ -70,7 +70,7 @@ def test_posterior_is_proper_and_recorded_everything(run):
     problem, moments, draws, mean, sd, record = run
     assert moments.count == CHAINS * record
     assert np.isfinite(sd).all() and (sd > 0).all()
-    assert draws.shape == (CHAINS, 20_000, 45)
+    assert draws.shape == (CHAINS, 20_000, (problem.m + 1) * problem.D + problem.K)  # 45 or, D = 12, 133
 
 
 def test_means_match_exact_posterior(run):
