@@ -45,7 +45,7 @@ sampler:
   hmc_adapt_every: 20
   hmc_target_accept: 0.8
   hmc_trajectory: 2.4  # integration time: ceil(2.4 / eps0) leapfrog steps, however far eps0 adapts (README: Scaling)
-  hmc_metric_states: 20  # mass matrix: the Gauss-Newton Hessian averaged over 20 warm-up states (README: Sampling)
+  hmc_metric_states: 0  # 0: the mass matrix is the Hessian at the minimum throughout; nakl.yaml: 20 (README: The mass matrix)
   beta0: 0.01
   # Used by burnin: paper / kernel: metropolis only:
   anneal_sweeps: 200000

@@ -108,6 +108,7 @@ sampler:
   hmc_jitter: 0.2
   hmc_adapt_every: 20
   hmc_target_accept: 0.8
+  hmc_metric_states: 20  # the mass matrix remade from 20 warm-up states: step 0.164 against 0.020 (README: The neuron model)
   thin: 10
   end_stride: 10
   trace_stride: 10

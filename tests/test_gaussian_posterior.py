@@ -20,8 +20,8 @@ KERNELS = {
     "metropolis": (dict(anneal_sweeps=0, settle_sweeps=5_000, thin=10, adapt_every=50), 200_000),
     "hmc": (dict(kernel="hmc", burnin="relax", relax_starts=2, hmc_warmup=1_000, hmc_leapfrog=4, thin=1), 20_000),
     "mala": (dict(kernel="mala", burnin="relax", relax_starts=2, hmc_warmup=1_000, thin=1), 20_000),
-    # config.yaml's HMC: an integration time, the leapfrog steps following the adapted step,
-    # and the mass matrix remade from warm-up states
+    # config.yaml's HMC: an integration time, the leapfrog steps following the adapted step;
+    # with nakl.yaml's mass matrix remade from warm-up states
     "hmc_T": (dict(kernel="hmc", burnin="relax", relax_starts=2, hmc_warmup=1_000, hmc_trajectory=2.4,
                    hmc_metric_states=20, thin=1), 20_000),
 }

@@ -206,7 +206,7 @@ properties:
         type: integer
         minimum: 0
         default: 0
-        description: "kernels hmc, mala: halfway through the warm-up the mass matrix becomes the Gauss-Newton Hessian averaged over this many states of the chain in the warm-up's second quarter (at most hmc_warmup / 4), the step adapting to it for the second half (config.yaml: 20); 0: the Hessian at the minimum nearest the chain throughout"
+        description: "kernels hmc, mala: halfway through the warm-up the mass matrix becomes the Gauss-Newton Hessian averaged over this many states of the chain in the warm-up's second quarter (at most hmc_warmup / 4), the step adapting to it for the second half (nakl.yaml: 20); 0 (config.yaml): the Hessian at the minimum nearest the chain throughout"
   run:
     type: object
     additionalProperties: false
