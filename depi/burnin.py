@@ -152,8 +152,7 @@ def hmc_transitions(problem: Problem, beta: float, path, params, rng, step, n: i
     at the start and adapting ``step[0]`` every ``hmc_adapt_every`` (nothing recorded)."""
     target = problem.target._replace(Rf=beta * problem.target.Rf)
     band, border = gauss_newton_factor(problem, path, params, beta=beta)
-    state = hmc.State(step, np.zeros(1, np.int64), band, border, np.zeros(5), np.zeros((0, 0)), np.zeros((0, 0)),
-                      np.zeros(1, np.int64))  # fmt: skip
+    state = hmc.init(problem, settings)._replace(step=step, band=band, border=border)
     sched = Schedule(0, 1.0, 0, True, settings.hmc_adapt_every, float(settings.adapt_gain),
                      float(settings.hmc_target_accept))  # fmt: skip
     problem.model.kernels.hmc_advance(path, params, state, target, sched, hmc.leapfrog(settings, settings.hmc_leapfrog),

@@ -43,8 +43,7 @@ def factor(band: np.ndarray, border: np.ndarray):
     arrays; the input is left as it is)."""
     N = band.shape[0]
     band, C = band.copy(), border[N:].copy()
-    border = border.copy()
-    border[N:] = 0.0
+    border = border.copy()  # its last K rows: L_S on return (bordered_cholesky writes them all)
     try:
         bordered_cholesky(band, border, C)
     except ValueError:
@@ -55,22 +54,14 @@ def factor(band: np.ndarray, border: np.ndarray):
     return band, border
 
 
-def solve(band: np.ndarray, border: np.ndarray, v: np.ndarray, order: np.ndarray) -> np.ndarray:
+def solve(band: np.ndarray, border: np.ndarray, v: np.ndarray, idx: np.ndarray) -> np.ndarray:
     """H^-1 v for the factor (band, border) of H, with v and the result (new) in the
-    natural order (path.ravel(), params) and the band in ``order``
-    (:attr:`depi.kernels.common.Target.order`)."""
-    v = np.asarray(v, dtype=np.float64)
-    N = band.shape[0]
-    D = order.size
-    out = np.empty_like(v)
-    out[:N].reshape(-1, D)[:, order] = v[:N].reshape(-1, D)
-    out[N:] = v[N:]
+    natural order (path.ravel(), params); ``idx`` = :func:`to_band` of the problem."""
+    out = np.empty(len(idx))
+    out[idx] = v
     solve_lower(columns(band), border, out)
     solve_upper(rows_forward(band), border, out)
-    result = np.empty_like(out)
-    result[:N].reshape(-1, D)[:] = out[:N].reshape(-1, D)[:, order]
-    result[N:] = out[N:]
-    return result
+    return out[idx]
 
 
 def to_band(problem: Problem) -> np.ndarray:

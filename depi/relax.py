@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from depi.gauss_newton import gauss_newton_factor, solve
+from depi.gauss_newton import gauss_newton_factor, solve, to_band
 from depi.problem import Problem
 
 __all__ = ["METHODS", "Relaxation", "hessian_sparsity", "relax"]
@@ -156,6 +156,7 @@ def _gauss_newton(problem: Problem, path, params, gtol, ftol, max_evals, beta=1.
     Stops at |grad| < gtol, at a relative decrease below ``ftol``, or when no step
     lowers A0."""
     n = path.size
+    idx = to_band(problem)
     a0, gp, gk = problem.gradient(path, params, beta)
     lam, evals = 1e-6, 1
 
@@ -170,7 +171,7 @@ def _gauss_newton(problem: Problem, path, params, gtol, ftol, max_evals, beta=1.
         if np.linalg.norm(g) < gtol:
             break
         band, border = gauss_newton_factor(problem, path, params, ridge=lam, beta=beta)
-        step = solve(band, border, g, problem.target.order)
+        step = solve(band, border, g, idx)
         step[n:][held] = 0.0
         alpha, accepted = 1.0, False
         while alpha > 1e-6 and evals < max_evals:

@@ -96,7 +96,7 @@ def test_gauss_newton_is_the_hessian_of_a_linear_model():
     np.testing.assert_allclose(gauss_newton_dense(problem, path, params), H, rtol=1e-6, atol=1e-6 * np.abs(H).max())
     v = rng.normal(size=H.shape[0])
     band, border = gauss_newton_factor(problem, path, params)
-    np.testing.assert_allclose(solve(band, border, v, problem.target.order), np.linalg.solve(H, v), rtol=1e-6,
+    np.testing.assert_allclose(solve(band, border, v, to_band(problem)), np.linalg.solve(H, v), rtol=1e-6,
                                atol=1e-6 * np.abs(np.linalg.solve(H, v)).max())  # fmt: skip
 
 

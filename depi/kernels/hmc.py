@@ -92,7 +92,7 @@ class State(NamedTuple):
 
     step: np.ndarray  # (1,) eps0
     accepted: np.ndarray  # (1,) int64, accepted since the last adaptation
-    band: np.ndarray  # (N, 2D) factor of the mass matrix (empty until its phase starts)
+    band: np.ndarray  # (N, w + 1) factor of the mass matrix (empty until its phase starts)
     border: np.ndarray  # (N + K, K)
     energy: np.ndarray  # (5,) recorded transitions: count, last H, sum of (H_t - H_t-1)^2, mean, sum of squares about it
     # The warm-up's sum of Gauss-Newton Hessians at the chain's states (hmc_metric_states;
@@ -188,7 +188,7 @@ def run(kernels, target, settings, sched, path, params, state, rng, s0, n, rec) 
 
 def gauss_newton(path, params, target, ridge, band, border, C):
     """The Gauss-Newton Hessian of A0 at (path, params) in bordered band storage
-    (:mod:`depi.kernels.banded`): ``band : (N, 2D)``, ``border : (N + K, K)`` (B in the
+    (:mod:`depi.kernels.banded`): ``band : (N, w + 1)``, ``border : (N + K, K)`` (B in the
     first N rows), ``C : (K, K)``. ``ridge`` is added to the diagonal."""
     y, mask, reads, Rm, Rf, hdt, kind = target.y, target.mask, target.reads, target.Rm, target.Rf, target.hdt, target.kind
     u, wf, order = target.u, target.wf, target.order
