@@ -150,9 +150,12 @@ def test_energy_and_divergence_flag_per_draw(run):
     assert kinetic.min() > 0
     assert kinetic.mean() == pytest.approx(S / 2, rel=0.03)
     # E-BFMI of the thinned draws' energies: mean squared successive difference over the variance (ddof 1).
+    # The two sides sum in different orders (a strided xarray view there, a contiguous array here), and the
+    # variance of energies near 1,700 with sd near 40 amplifies rounding by mean^2 / var ~ 2,000: CI measured
+    # 1.1e-12 relative. rtol 1e-9 still tells the formula apart (ddof 0 against 1 differs by 1 / n ~ 2e-3).
     e = np.array(energies)
     expected = (np.diff(e, axis=1) ** 2).mean(axis=1) / e.var(axis=1, ddof=1)
-    np.testing.assert_allclose(az.bfmi(idata), expected, rtol=1e-12)
+    np.testing.assert_allclose(az.bfmi(idata), expected, rtol=1e-9)
     # summary.json's E-BFMI is over every recorded transition; with thin = 2 the draws' one differs.
     assert cfg.sampler.thin == 2 and not np.allclose(az.bfmi(idata), summary["ebfmi_per_chain"], rtol=1e-3)
     axes = az.plot_energy(idata)
