@@ -40,7 +40,7 @@ def step_time(D: int, m: int, natural: bool) -> dict:
     empty = np.zeros((0, 0))
     state = hmc.State(np.full(1, 0.05), np.zeros(1, np.int64), band, border, np.zeros(5), empty, empty,
                       np.zeros(1, np.int64))  # fmt: skip
-    sched = Schedule(0, 1.0, 0, False, 20, 1.0, 0.8)
+    sched = Schedule(0, 1.0, 0, False, 20, 1.0, 0.8, False)
     leap = hmc.Leapfrog(8, 0.0, 0.2)
     rng = np.random.default_rng(0)
     kernels = problem.model.kernels

@@ -149,12 +149,13 @@ def extend_by_forecast(problem: Problem, head_path, params) -> np.ndarray:
 
 def hmc_transitions(problem: Problem, beta: float, path, params, rng, step, n: int, settings) -> None:
     """``n`` HMC transitions at Rf -> beta Rf from (path, params), in place, preconditioned
-    at the start and adapting ``step[0]`` every ``hmc_adapt_every`` (nothing recorded)."""
+    at the start and adapting ``step[0]`` every ``hmc_adapt_every`` (the windowed rule: the
+    step carries from rung to rung; nothing recorded)."""
     target = problem.target._replace(Rf=beta * problem.target.Rf)
     band, border = gauss_newton_factor(problem, path, params, beta=beta)
     state = hmc.init(problem, settings)._replace(step=step, band=band, border=border)
     sched = Schedule(0, 1.0, 0, True, settings.hmc_adapt_every, float(settings.adapt_gain),
-                     float(settings.hmc_target_accept))  # fmt: skip
+                     float(settings.hmc_target_accept), False)  # fmt: skip
     problem.model.kernels.hmc_advance(path, params, state, target, sched, hmc.leapfrog(settings, settings.hmc_leapfrog),
                                       rng, int(n))  # fmt: skip
 

@@ -226,6 +226,9 @@ def sample(
             if phase.name == "warm-up":
                 # End the block where the warm-up's mass matrix takes in a state or is made.
                 n = min([n] + [t - done for t in metric_at if t > done])
+            if phase.name == "warm-up" and done == phase.start:
+                kernel.find_step(problem, settings, path, params, state.kernels[phase.kernel], rng,
+                                 kernel.preconditioned_rows(problem.target))  # fmt: skip
             t0 = time.perf_counter()
             kernel.run(problem.model.kernels, problem.target, settings, sched, path, params,
                        state.kernels[phase.kernel], rng, done, n, rec)  # fmt: skip
@@ -236,7 +239,11 @@ def sample(
                 if done in collect:
                     state.kernels[phase.kernel] = add_to_metric(problem, path, params, state.kernels[phase.kernel], rows)
                 if done == refresh:
-                    state.kernels[phase.kernel] = averaged_preconditioner(state.kernels[phase.kernel])
+                    state.kernels[phase.kernel] = kernel.restart_adaptation(
+                        averaged_preconditioner(state.kernels[phase.kernel]))
+                    kernel.find_step(problem, settings, path, params, state.kernels[phase.kernel], rng, rows)
+            if phase.name == "warm-up" and done == phase.stop:
+                state.kernels[phase.kernel] = kernel.end_adaptation(state.kernels[phase.kernel])
             if moments_every > 0 and done > burnin and (done - burnin) % moments_every == 0:
                 mom = state.moments
                 trace.mom_sweep[n_mom] = done - 1

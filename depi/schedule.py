@@ -31,6 +31,7 @@ from depi.problem import is_number
 
 RELAX_METHODS = ("lbfgs", "gn")  # depi.relax.relax's methods that take a beta
 BURNINS = ("paper", "relax")
+HMC_ADAPTATIONS = ("dual-averaging", "windows")  # the gradient kernels' warm-up step adaptation
 #: Runtime estimate of one beta step of a seeding relaxation per path value (about 0.2 s
 #: at 1,620 values, a generous budget: ``benchmarks/bench_seeding.py`` measures less).
 RELAX_SECONDS_PER_SITE_STEP = 0.2 / 1620
@@ -103,8 +104,8 @@ class SamplerSettings:
         The seeding's and the preconditioner's relaxation (:func:`depi.relax.relax`):
         L-BFGS-B, or damped Gauss-Newton for stiff models (the neuron model).
     hmc_warmup : int
-        HMC (or MALA) transitions at the end of burn-in, adapting the leapfrog step every
-        ``hmc_adapt_every`` towards acceptance ``hmc_target_accept``.
+        HMC (or MALA) transitions at the end of burn-in, adapting the leapfrog step
+        towards acceptance ``hmc_target_accept`` (``hmc_adaptation``).
     hmc_leapfrog, hmc_step, hmc_jitter : int, float, float
         Leapfrog steps per transition, initial step, relative jitter of the step.
     hmc_trajectory : float
@@ -120,6 +121,14 @@ class SamplerSettings:
         without a warm-up of 4 transitions), evenly spaced in the warm-up's second quarter
         (:func:`metric_points`): the typical set, where the chain is, not the minimum; the
         step goes on adapting to it for the warm-up's second half.
+    hmc_adaptation : {"dual-averaging", "windows"}
+        How the warm-up adapts the leapfrog step towards ``hmc_target_accept``.
+        ``dual-averaging``: after every transition, Nesterov dual averaging of the log step
+        on the transition's acceptance probability (Stan's and NumPyro's rule), and the
+        recording takes its averaged step; restarted where the mass matrix is remade.
+        ``windows``: every ``hmc_adapt_every`` transitions, the step times exp(``adapt_gain``
+        (rate - target)), and the recording takes the last window's step. The seeding's
+        tempered transitions use ``windows``.
     """
 
     beta0: float = 0.01
@@ -147,6 +156,7 @@ class SamplerSettings:
     hmc_target_accept: float = 0.8
     hmc_trajectory: float = 0.0
     hmc_metric_states: int = 0
+    hmc_adaptation: str = "windows"
 
     def __post_init__(self):
         if not isinstance(self.kernel, str) or self.kernel not in KERNELS:
@@ -157,6 +167,8 @@ class SamplerSettings:
             check_int(name, getattr(self, name), 1)
         check_int("hmc_warmup", self.hmc_warmup, 0)
         check_int("hmc_metric_states", self.hmc_metric_states, 0)
+        if not isinstance(self.hmc_adaptation, str) or self.hmc_adaptation not in HMC_ADAPTATIONS:
+            raise ValueError(f"hmc_adaptation: must be one of {list(HMC_ADAPTATIONS)}, got {self.hmc_adaptation!r}")
         check_int("relax_transitions", self.relax_transitions, 0)
         if not isinstance(self.relax_method, str) or self.relax_method not in RELAX_METHODS:
             raise ValueError(f"relax_method: must be one of {list(RELAX_METHODS)}, got {self.relax_method!r}")

@@ -89,6 +89,8 @@ LAYOUT_CHANGES = {
        "trace/sample_diverging; NaN and False for Metropolis)",
     7: "a gradient kernel's checkpoint state holds the warm-up's running sum of Gauss-Newton Hessians "
        "(kernel/<name>/metric_band, metric_border, metric_count; hmc_metric_states)",
+    8: "a gradient kernel's checkpoint state holds its dual averaging of the step (kernel/<name>/dual; "
+       "hmc_adaptation)",
 }
 LAYOUT_VERSION = max(LAYOUT_CHANGES)
 

@@ -25,11 +25,18 @@ KERNELS = [
     # average is made, 225: depi.schedule.metric_points)
     dict(kernel="hmc", burnin="relax", relax_starts=2, relax_ladder=3, relax_transitions=5, hmc_warmup=450,
          hmc_leapfrog=3, hmc_metric_states=20),
+    # the step by dual averaging (Stan's initial-step heuristic where the warm-up starts and where the mass
+    # matrix is remade, 225), the recording at its averaged step
+    dict(kernel="hmc", burnin="relax", relax_starts=2, relax_ladder=3, relax_transitions=5, hmc_warmup=450,
+         hmc_trajectory=0.9, hmc_metric_states=20, hmc_adaptation="dual-averaging"),
+    dict(kernel="mala", burnin="paper", anneal_sweeps=200, settle_sweeps=100, hmc_warmup=150,
+         hmc_adaptation="dual-averaging"),
 ]
 
 
 @pytest.mark.parametrize("kernel", KERNELS, ids=lambda k: f"{k['kernel']}-{k['burnin']}-{k.get('relax_transitions')}"
-                         + ("-T" if k.get("hmc_trajectory") else "") + ("-metric" if k.get("hmc_metric_states") else ""))
+                         + ("-T" if k.get("hmc_trajectory") else "") + ("-metric" if k.get("hmc_metric_states") else "")
+                         + ("-dual" if k.get("hmc_adaptation") == "dual-averaging" else ""))
 def test_chunked_run_is_bit_identical(tmp_path, kernel):
     problem = random_problem("lorenz96", 8, 12, 21, measurement="lorentzian")
     cfg = SamplerSettings(adapt_every=25, thin=7, end_stride=3, trace_stride=11, hmc_adapt_every=10, **kernel)

@@ -4,6 +4,7 @@ after Snakemake's Jinja pass."""
 
 from __future__ import annotations
 
+import dataclasses
 import html
 import re
 
@@ -83,6 +84,11 @@ def test_relax_burnin_with_a_gradient_kernel_warms_up(kernel):
     assert f"{leapfrog} leapfrog step" in page and ("Hamiltonian Monte Carlo" in page) == (kernel == "hmc")
     assert "eps0 = 0.15 initially, drawn in eps0 (1 +- 0.1)" in page and "every 25 transitions" in page
     assert "towards acceptance 0.7" in page and "One transition counts as one sweep" in page
+    assert "dual averaging" not in page
+    dual = rendered(frontpage.front_page(dataclasses.replace(cfg, sampler=dataclasses.replace(
+        cfg.sampler, hmc_adaptation="dual-averaging")), SUMMARY))
+    assert "adapted after every transition of the warm-up by dual averaging" in dual
+    assert "every 25 transitions of the warm-up" not in dual  # hmc_adapt_every is the seeding's there
 
 
 def test_an_integration_time_is_worded_as_such_and_mala_keeps_one_step():

@@ -24,6 +24,9 @@ KERNELS = {
     # with nakl.yaml's mass matrix remade from warm-up states
     "hmc_T": (dict(kernel="hmc", burnin="relax", relax_starts=2, hmc_warmup=1_000, hmc_trajectory=2.4,
                    hmc_metric_states=20, thin=1), 20_000),
+    # the step adapted by dual averaging (the others: every hmc_adapt_every transitions, the default)
+    "hmc_DA": (dict(kernel="hmc", burnin="relax", relax_starts=2, hmc_warmup=1_000, hmc_trajectory=2.4,
+                    hmc_metric_states=20, hmc_adaptation="dual-averaging", thin=1), 20_000),
 }
 
 
@@ -41,7 +44,8 @@ WEIGHTS = {"equal": (4.0, 4.0), "per-component": ((4.0, 1.0, 9.0, 2.5), (4.0, 16
 # them otherwise than 0 .. D-1 (depi.kernels.banded.band_order: w = 17, not 23).
 PATTERNS = {"even": (4, 10), "tail": (4, 6), "wide": (12, 10)}
 CASES = [(k, w, "even") for k in ("metropolis", "hmc", "mala") for w in WEIGHTS] + [("hmc", w, "tail") for w in WEIGHTS]
-CASES += [("hmc_T", "per-component", "even"), ("hmc_T", "equal", "tail"), ("hmc_T", "equal", "wide")]
+CASES += [("hmc_T", "per-component", "even"), ("hmc_T", "equal", "tail"), ("hmc_T", "equal", "wide"),
+          ("hmc_DA", "equal", "even"), ("hmc_DA", "equal", "tail")]
 
 
 @pytest.fixture(scope="module", params=CASES, ids="-".join)

@@ -10,6 +10,7 @@ from conftest import random_problem
 from depi.burnin import gauss_newton_factor
 from depi.gauss_newton import solve, to_band
 from depi.kernels import banded, hmc
+from depi.kernels.common import Schedule
 from depi.relax import relax
 from depi.sampler import SamplerSettings, init_state, sample
 
@@ -214,3 +215,98 @@ def test_warmup_metric_is_the_average_of_the_gauss_newton_hessians_at_its_states
     assert metric_points(SamplerSettings(kernel="hmc", burnin="relax", hmc_warmup=40, hmc_metric_states=0)) == ((), None)
     with pytest.raises(ValueError, match="hmc_metric_states: must be an integer >= 0"):
         SamplerSettings(kernel="hmc", hmc_metric_states=-1)
+
+
+def test_dual_averaging_is_stans_rule():
+    """hmc_adaptation dual-averaging: after each transition the compiled hmc_adapt moves eps0
+    as Stan's stepsize adaptation does (Hoffman & Gelman 2014, Algorithm 5; written out here
+    in plain Python) for any sequence of acceptance probabilities; end_adaptation takes the
+    averaged step, restart_adaptation starts again from it with mu = log(10 eps); a phase
+    that does not adapt leaves the state alone, and the windowed rule keeps its counter."""
+    problem = random_problem("lorenz96", 6, 10, 4)
+    k = problem.model.kernels
+    state = hmc.init(problem, SamplerSettings(kernel="hmc", hmc_step=0.3))
+    dual = Schedule(0, 1.0, 0, True, 20, 1.0, 0.8, True)
+    alphas = np.random.default_rng(3).uniform(size=300)
+    alphas[::7], alphas[::5] = 0.0, 1.0
+
+    def stan(eps, alphas, delta=0.8, gamma=0.05, t0=10.0, kappa=0.75):
+        mu, h, xbar, out = np.log(10 * eps), 0.0, 0.0, []
+        for t, a in enumerate(alphas, 1):
+            h = (1 - 1 / (t + t0)) * h + (delta - a) / (t + t0)
+            x = mu - np.sqrt(t) / gamma * h
+            xbar = t**-kappa * x + (1 - t**-kappa) * xbar
+            out.append(np.exp(x))
+        return np.array(out), np.exp(xbar)
+
+    steps, averaged = stan(0.3, alphas)
+    for t, a in enumerate(alphas):
+        k.hmc_adapt(state, dual, t, a > 0.5, a)
+        assert state.step[0] == pytest.approx(steps[t], rel=1e-12), t
+    assert state.dual[0] == 300 and state.accepted[0] == 0
+    assert steps.min() < 0.5 * averaged < 2 * averaged < steps.max()  # the iterates swing about the average
+    assert hmc.end_adaptation(state).step[0] == pytest.approx(averaged, rel=1e-12)
+    restarted = hmc.restart_adaptation(state)
+    assert restarted.step[0] == pytest.approx(averaged, rel=1e-12) and not restarted.dual.any()
+    steps2, _ = stan(averaged, alphas[:20])
+    for t, a in enumerate(alphas[:20]):
+        k.hmc_adapt(restarted, dual, t, a > 0.5, a)
+    assert restarted.step[0] == pytest.approx(steps2[-1], rel=1e-12)
+    # Not adapting: nothing moves. The windowed rule: eps0 moves only every adapt_every.
+    frozen = hmc.init(problem, SamplerSettings(kernel="hmc", hmc_step=0.3))
+    k.hmc_adapt(frozen, dual._replace(adapt=False), 0, True, 1.0)
+    assert frozen.step[0] == 0.3 and not frozen.dual.any()
+    windows = dual._replace(dual_averaging=False)
+    for t in range(19):
+        k.hmc_adapt(frozen, windows, t, True, 1.0)
+    assert frozen.step[0] == 0.3 and frozen.accepted[0] == 19 and not frozen.dual.any()
+    k.hmc_adapt(frozen, windows, 19, True, 1.0)
+    assert frozen.step[0] == pytest.approx(0.3 * np.exp(1.0 * (1.0 - 0.8))) and frozen.accepted[0] == 0
+    assert hmc.end_adaptation(frozen).step[0] == frozen.step[0]  # nothing to average
+
+
+def test_the_recording_takes_dual_averagings_averaged_step():
+    """In a chain, the warm-up's last transition leaves eps0 = exp(x-bar) for the recording
+    (where the remade mass matrix restarts it, from the average so far), and a chain split
+    at the warm-up's end is the same chain."""
+    problem = random_problem("lorenz96", 6, 10, 4)
+    cfg = SamplerSettings(kernel="hmc", burnin="relax", relax_starts=2, hmc_warmup=40, hmc_trajectory=1.6,
+                          hmc_metric_states=3, hmc_adaptation="dual-averaging", thin=1)  # fmt: skip
+    state = init_state(problem, cfg, 2)
+    sample(problem, cfg, state, 39)
+    dual = state.kernels["hmc"].dual.copy()
+    assert dual[0] == 19  # restarted at the refresh after transition 20 (metric_points: 20)
+    sample(problem, cfg, state, 1)
+    after = state.kernels["hmc"]
+    assert after.step[0] == pytest.approx(np.exp(after.dual[2]), rel=1e-12) and after.dual[0] == dual[0] + 1
+    whole = init_state(problem, cfg, 2)
+    sample(problem, cfg, whole, 60)
+    sample(problem, cfg, state, 20)
+    np.testing.assert_array_equal(whole.path, state.path)
+    assert whole.kernels["hmc"].step[0] == state.kernels["hmc"].step[0]
+
+
+def test_stans_initial_step_heuristic_doubles_or_halves_to_the_crossing():
+    """hmc_find_step (dual averaging's start): from a step far too small it doubles, from one
+    far too large it halves, to within a factor 2 of where one leapfrog step's acceptance
+    crosses 0.8 (here both searches end within a factor 8 of each other); the chain's point
+    is not moved, and with hmc_adaptation: windows nothing happens."""
+    problem = random_problem("lorenz96", 6, 10, 4)
+    rng = np.random.default_rng(1)
+    r = relax(problem, rng.normal(0, 3, size=(11, 6)), np.array([8.0]), method="lbfgs", gtol=1e-6)
+    band, border = gauss_newton_factor(problem, r.path, r.params)
+    dual = SamplerSettings(kernel="hmc", hmc_adaptation="dual-averaging")
+    found = []
+    for eps in (1e-4, 1e3):
+        state = hmc.init(problem, dual)._replace(step=np.array([eps]), band=band, border=border)
+        path, params = r.path.copy(), r.params.copy()
+        hmc.find_step(problem, dual, path, params, state, np.random.default_rng(2), problem.m + 1)
+        np.testing.assert_array_equal(path, r.path)
+        np.testing.assert_array_equal(params, r.params)
+        k = np.log2(state.step[0] / eps)
+        assert k == np.round(k) and (k >= 1 if eps < 1 else k <= -1), (eps, state.step[0])
+        found.append(state.step[0])
+    assert found[1] / 8 <= found[0] <= found[1] * 8, found
+    windows = hmc.init(problem, SamplerSettings(kernel="hmc"))._replace(band=band, border=border)
+    hmc.find_step(problem, SamplerSettings(kernel="hmc"), r.path, r.params, windows, np.random.default_rng(2), 11)
+    assert windows.step[0] == 0.2

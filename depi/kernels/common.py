@@ -68,7 +68,9 @@ class Schedule(NamedTuple):
     Sweep s (numbered globally) runs at beta = ``beta_at(s - start, beta0, anneal)``
     (``anneal`` = 0: beta = 1). With ``adapt``, step sizes adapt after every sweep s with
     (s + 1) % ``adapt_every`` == 0, each towards ``target_accept`` with log-step gain
-    ``adapt_gain``.
+    ``adapt_gain``; with ``dual_averaging`` (gradient kernels' warm-up,
+    ``hmc_adaptation``), the step adapts after every transition by Nesterov dual
+    averaging instead (:func:`depi.kernels.hmc.hmc_adapt`).
     """
 
     start: int
@@ -78,6 +80,7 @@ class Schedule(NamedTuple):
     adapt_every: int
     adapt_gain: float
     target_accept: float
+    dual_averaging: bool
 
 
 @jit

@@ -69,9 +69,9 @@ from depi.kernels.tail import (
 )
 
 NAME = "hmc"
-TEMPLATES = ("gauss_newton", "energy_gradient", "hmc_workspace", "hmc_start", "leapfrog_steps", "hmc_propose", "hmc_metropolis",
-             "hmc_diverging", "hmc_commit", "hmc_transition", "hmc_adapt", "hmc_energy", "hmc_run", "hmc_tail_run",
-             "hmc_advance")  # fmt: skip
+TEMPLATES = ("gauss_newton", "energy_gradient", "hmc_workspace", "hmc_start", "leapfrog_steps", "hmc_propose",
+             "hmc_metropolis", "hmc_alpha", "hmc_diverging", "hmc_commit", "hmc_transition", "hmc_adapt", "hmc_energy", "hmc_run", "hmc_tail_run",
+             "hmc_advance", "hmc_find_step")  # fmt: skip
 PRECONDITIONED = True
 #: Runtime estimate (workflow/rules/common.smk): ns per path value and leapfrog step,
 #: plus ns per band entry (2D per value: the two triangular solves, memory-bound once the
@@ -101,17 +101,52 @@ class State(NamedTuple):
     metric_band: np.ndarray
     metric_border: np.ndarray
     metric_count: np.ndarray
+    # Dual averaging of log eps0 (hmc_adaptation: dual-averaging; :func:`hmc_adapt`): its
+    # transitions t since the last restart, H-bar, the averaged log step x-bar, and mu.
+    dual: np.ndarray
 
 
 DIMS = {"step": ("scalar",), "accepted": ("scalar",), "band": ("site", "band"),
         "border": ("site_or_parameter", "parameter"), "energy": ("energy_sum",), "metric_band": ("site", "band"),
-        "metric_border": ("site_or_parameter", "parameter"), "metric_count": ("scalar",)}  # fmt: skip
+        "metric_border": ("site_or_parameter", "parameter"), "metric_count": ("scalar",),
+        "dual": ("dual_averaging",)}  # fmt: skip
+
+#: Dual averaging's constants, Stan's defaults (Hoffman & Gelman 2014, section 3.2): the
+#: shrinkage gamma, the iteration offset t0 and the averaging's decay kappa.
+DUAL_GAMMA, DUAL_T0, DUAL_KAPPA = 0.05, 10.0, 0.75
 
 
 def init(problem, settings) -> State:
     """eps0 = ``hmc_step``; the mass matrix is built when the kernel's phase starts."""
     return State(np.full(1, float(settings.hmc_step)), np.zeros(1, np.int64), np.zeros((0, 0)), np.zeros((0, 0)),
-                 np.zeros(5), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(1, np.int64))  # fmt: skip
+                 np.zeros(5), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(1, np.int64), np.zeros(4))  # fmt: skip
+
+
+def find_step(problem, settings, path, params, state: State, rng, rows: int) -> None:
+    """With ``hmc_adaptation: dual-averaging``, eps0 from Stan's heuristic
+    (:func:`hmc_find_step`) at the chain's point, on the ``rows`` the mass matrix covers
+    (HMC: the head before an unobserved tail, its residuals fixed); in place. Called where
+    the warm-up starts and where it remakes the mass matrix."""
+    if settings.hmc_adaptation != "dual-averaging":
+        return
+    target = problem.target if rows == problem.m + 1 else head_target(problem.target, rows)
+    problem.model.kernels.hmc_find_step(np.ascontiguousarray(path[:rows]), params, state, target,
+                                        leapfrog(settings, 1)._replace(jitter=0.0), rng)  # fmt: skip
+
+
+def restart_adaptation(state: State) -> State:
+    """Dual averaging started afresh from its averaged step (when the warm-up remakes the
+    mass matrix: the step that suited the old one is where the new search starts, Stan's
+    restart after each metric window)."""
+    return end_adaptation(state)._replace(dual=np.zeros(4))
+
+
+def end_adaptation(state: State) -> State:
+    """At the warm-up's end: eps0 = exp(x-bar), dual averaging's averaged step (its last
+    iterate, which it oscillates about, is not kept). Nothing to do without dual averaging."""
+    if state.dual[0] == 0:
+        return state
+    return state._replace(step=np.full(1, float(np.exp(state.dual[2]))))
 
 
 def tuning(settings, state: State) -> dict:
@@ -136,12 +171,15 @@ def gradient_settings(settings, leapfrog: int, trajectory: float = 0.0) -> str:
     n = int(settings.hmc_metric_states)
     later = (f", then halfway through the warm-up the Gauss-Newton Hessian averaged over {n} of the chain's states "
              "in its second quarter" if n > 0 else "")
+    adapted = ("adapted after every transition of the warm-up by dual averaging (the recording at its averaged "
+               "step" + (", restarted where the mass matrix is remade)" if n > 0 else ")")
+               if settings.hmc_adaptation == "dual-averaging" else
+               f"adapted every {settings.hmc_adapt_every} transitions of the warm-up (gain {settings.adapt_gain:g})")
     return (f"{steps}; mass matrix: the Gauss-Newton "
             f"Hessian of A0 at the minimum nearest the chain when the kernel's first phase starts ({method} to "
             f"|grad A0| < {settings.relax_gtol:g}){later}; step eps0 = {settings.hmc_step:g} initially, drawn in eps0 (1 +- "
-            f"{settings.hmc_jitter:g}) each transition, adapted every {settings.hmc_adapt_every} transitions of the "
-            f"warm-up towards acceptance {settings.hmc_target_accept:g} (gain {settings.adapt_gain:g}), frozen while "
-            "recording")  # fmt: skip
+            f"{settings.hmc_jitter:g}) each transition, {adapted} towards acceptance "
+            f"{settings.hmc_target_accept:g}, frozen while recording")  # fmt: skip
 
 
 def leapfrog_seconds(sites: int, D: int) -> float:
@@ -158,7 +196,8 @@ def transition_seconds(settings, sites: int, D: int) -> float:
 
 def schedule(settings, phase) -> Schedule:
     return Schedule(phase.start, float(phase.beta0), phase.anneal, phase.adapt, settings.hmc_adapt_every,
-                    float(settings.adapt_gain), float(settings.hmc_target_accept))  # fmt: skip
+                    float(settings.adapt_gain), float(settings.hmc_target_accept),
+                    settings.hmc_adaptation == "dual-averaging")  # fmt: skip
 
 
 def leapfrog(settings, n: int | None = None) -> Leapfrog:
@@ -410,7 +449,8 @@ def hmc_commit(path, params, work, accepted, a_new, h_end, order):
 def hmc_transition(path, params, state, target, leap, rng, work):
     """One transition from the workspace's current point (``hmc_start``): the leapfrog
     steps of ``leap`` and the Metropolis test; the chain's ``path``, ``params`` get the
-    result. Returns (whether it was accepted, whether it diverged)."""
+    result. Returns (whether it was accepted, whether it diverged, its acceptance
+    probability :func:`hmc_alpha`)."""
     a_cur = work[14]
     inside, a_new, kinetic0, kinetic1 = hmc_propose(state, target, leap, rng, work)
     h_end = a_cur[0] + 0.5 * kinetic0
@@ -419,13 +459,43 @@ def hmc_transition(path, params, state, target, leap, rng, work):
     if accepted:
         h_end = a_new + 0.5 * kinetic1
     hmc_commit(path, params, work, accepted, a_new, h_end, target.order)
-    return accepted, hmc_diverging(inside, dH)
+    return accepted, hmc_diverging(inside, dH), hmc_alpha(inside, dH)
+
+
+def hmc_alpha(inside, dH):
+    """The Metropolis acceptance probability min(1, exp(-dH)) of a trajectory; 0 if it
+    left the bounds or its energy error is not finite (dual averaging's statistic)."""
+    if not inside or not np.isfinite(dH):
+        return 0.0
+    return 1.0 if dH <= 0.0 else np.exp(-dH)
 
 
 @inline
-def hmc_adapt(state, sched, s, accepted):
-    """In a phase that adapts: count the acceptance, adapt eps0 every ``adapt_every``."""
-    if sched.adapt:
+def hmc_adapt(state, sched, s, accepted, alpha):
+    """In a phase that adapts, after transition s (accepted or not; ``alpha``, its
+    acceptance probability min(1, exp(-dH)), 0 outside the bounds or diverged):
+
+    - ``sched.dual_averaging``: Nesterov dual averaging of log eps0 towards
+      ``target_accept`` (Hoffman & Gelman 2014, Stan's constants :data:`DUAL_GAMMA`,
+      :data:`DUAL_T0`, :data:`DUAL_KAPPA`; mu = log(10 eps0) of the step the restart
+      started from): H-bar_t = (1 - 1/(t + t0)) H-bar + (target - alpha)/(t + t0),
+      log eps0 = mu - sqrt(t) H-bar_t / gamma, x-bar_t = t^-kappa log eps0 + (1 -
+      t^-kappa) x-bar; :func:`end_adaptation` then fixes eps0 = exp(x-bar);
+    - otherwise count the acceptance and adapt eps0 every ``adapt_every`` (log-step gain
+      ``adapt_gain``, the seeding's rule)."""
+    if sched.adapt and sched.dual_averaging:
+        d = state.dual
+        if d[0] == 0.0:
+            d[3] = np.log(10.0 * state.step[0])
+        d[0] += 1.0
+        t = d[0]
+        eta = 1.0 / (t + DUAL_T0)
+        d[1] = (1.0 - eta) * d[1] + eta * (sched.target_accept - alpha)
+        x = d[3] - np.sqrt(t) / DUAL_GAMMA * d[1]
+        w = t**-DUAL_KAPPA
+        d[2] = w * x + (1.0 - w) * d[2]
+        state.step[0] = np.exp(x)
+    elif sched.adapt:
         state.accepted[0] += 1 if accepted else 0
         if (s + 1) % sched.adapt_every == 0:
             rate = state.accepted[0] / sched.adapt_every
@@ -456,9 +526,9 @@ def hmc_run(path, params, state, target, sched, leap, rng, s0, n_iter, rec):
     work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band)
     hmc_start(path, params, target, work)
     for s in range(s0, s0 + n_iter):
-        accepted, diverging = hmc_transition(path, params, state, target, leap, rng, work)
+        accepted, diverging, alpha = hmc_transition(path, params, state, target, leap, rng, work)
         count_whole_move(rec.acc_window, accepted)
-        hmc_adapt(state, sched, s, accepted)
+        hmc_adapt(state, sched, s, accepted, alpha)
         hmc_energy(state, rec, s, work[14][1])
         record_energy(rec, s, work[14][1], diverging)
         record_step(rec, s, 1.0, path, params, target, work[2], work[3], False)
@@ -525,7 +595,7 @@ def hmc_tail_run(path, params, state, target, head, sched, leap, rng, s0, n_iter
         if refreshed:
             tail_residuals(path, params, target, n0, w)
         count_whole_move(rec.acc_window, accepted)
-        hmc_adapt(state, sched, s, accepted)
+        hmc_adapt(state, sched, s, accepted, hmc_alpha(inside, dH))
         hmc_energy(state, rec, s, h_end)
         record_energy(rec, s, h_end, diverging)
         record_step(rec, s, 1.0, path, params, target, Fc, g, False)
@@ -537,5 +607,27 @@ def hmc_advance(path, params, state, target, sched, leap, rng, n_iter):
     work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band)
     hmc_start(path, params, target, work)
     for s in range(n_iter):
-        accepted, _ = hmc_transition(path, params, state, target, leap, rng, work)
-        hmc_adapt(state, sched, s, accepted)
+        accepted, _, alpha = hmc_transition(path, params, state, target, leap, rng, work)
+        hmc_adapt(state, sched, s, accepted, alpha)
+
+
+def hmc_find_step(path, params, state, target, one, rng):
+    """Stan's initial step heuristic (its ``init_stepsize``) from the chain's point, before
+    dual averaging starts: one leapfrog step (``one``: 1 step, no jitter) from (path,
+    params) with fresh momenta; while its acceptance exp(-dH) stays on the side of 0.8 the
+    first try was on, eps0 doubles (above) or halves (below); the first eps0 past 0.8 is
+    kept. The chain's point is not moved (only ``rng`` and eps0 change)."""
+    m1, D = path.shape
+    work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band)
+    hmc_start(path, params, target, work)
+    a0 = work[14][0]
+    direction = 0
+    for _ in range(200):
+        inside, a_new, kinetic0, kinetic1 = hmc_propose(state, target, one, rng, work)
+        dH = (a_new + 0.5 * kinetic1) - (a0 + 0.5 * kinetic0)
+        above = inside and dH < -np.log(0.8)  # a NaN dH is below
+        if direction == 0:
+            direction = 1 if above else -1
+        elif (direction == 1) != above:
+            return
+        state.step[0] *= 2.0 if direction == 1 else 0.5

@@ -21,12 +21,15 @@ from depi.kernels import hmc
 from depi.kernels.hmc import (
     DIMS,
     State,
+    end_adaptation,
+    find_step,
     hmc_adapt,
     hmc_energy,
     hmc_start,
     hmc_transition,
     hmc_workspace,
     init,
+    restart_adaptation,
     schedule,
     tuning,
 )
@@ -39,8 +42,8 @@ PRECONDITIONED = True
 #: the HMC kernel's cost per step (:func:`depi.kernels.hmc.leapfrog_seconds`).
 NS_PER_SITE_STEP = hmc.NS_PER_SITE_STEP
 
-__all__ = ["DIMS", "NAME", "NS_PER_SITE_STEP", "PRECONDITIONED", "TEMPLATES", "State", "describe", "init",
-           "preconditioned_rows", "run", "schedule", "transition_seconds", "tuning"]
+__all__ = ["DIMS", "NAME", "NS_PER_SITE_STEP", "PRECONDITIONED", "TEMPLATES", "State", "describe", "end_adaptation",
+           "find_step", "init", "preconditioned_rows", "restart_adaptation", "run", "schedule", "transition_seconds", "tuning"]
 
 
 def describe(settings) -> str:
@@ -70,9 +73,9 @@ def mala_run(path, params, state, target, sched, leap, rng, s0, n_iter, rec):
     work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band)
     hmc_start(path, params, target, work)
     for s in range(s0, s0 + n_iter):
-        accepted, diverging = hmc_transition(path, params, state, target, leap, rng, work)
+        accepted, diverging, alpha = hmc_transition(path, params, state, target, leap, rng, work)
         count_whole_move(rec.acc_window, accepted)
-        hmc_adapt(state, sched, s, accepted)
+        hmc_adapt(state, sched, s, accepted, alpha)
         hmc_energy(state, rec, s, work[14][1])
         record_energy(rec, s, work[14][1], diverging)
         record_step(rec, s, 1.0, path, params, target, work[2], work[3], False)

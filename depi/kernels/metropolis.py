@@ -85,7 +85,7 @@ def transition_seconds(settings, sites: int, D: int) -> float:
 def schedule(settings, phase) -> Schedule:
     """The phase's schedule with this kernel's adaptation settings."""
     return Schedule(phase.start, float(phase.beta0), phase.anneal, phase.adapt, settings.adapt_every,
-                    float(settings.adapt_gain), float(settings.target_accept))  # fmt: skip
+                    float(settings.adapt_gain), float(settings.target_accept), False)  # fmt: skip
 
 
 def run(kernels, target, settings, sched, path, params, state, rng, s0, n, rec) -> None:

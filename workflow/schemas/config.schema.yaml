@@ -190,7 +190,7 @@ properties:
         exclusiveMaximum: 1
         default: 0.2
         description: each transition's step is drawn uniformly in eps0 (1 +- hmc_jitter)
-      hmc_adapt_every: {type: integer, minimum: 1, default: 20, description: transitions between adaptations of the leapfrog step (warm-up and seeding)}
+      hmc_adapt_every: {type: integer, minimum: 1, default: 20, description: "transitions between adaptations of the leapfrog step (the seeding; the warm-up with hmc_adaptation: windows)"}
       hmc_target_accept:
         type: number
         exclusiveMinimum: 0
@@ -207,6 +207,10 @@ properties:
         minimum: 0
         default: 0
         description: "kernels hmc, mala: halfway through the warm-up the mass matrix becomes the Gauss-Newton Hessian averaged over this many states of the chain in the warm-up's second quarter (at most hmc_warmup / 4), the step adapting to it for the second half (nakl.yaml: 20); 0 (config.yaml): the Hessian at the minimum nearest the chain throughout"
+      hmc_adaptation:
+        type: string
+        default: windows
+        description: "kernels hmc, mala: how the warm-up adapts the leapfrog step towards hmc_target_accept; dual-averaging: after every transition, Nesterov dual averaging of the log step on the acceptance probability (Stan's rule), the recording taking the averaged step, restarted where hmc_metric_states remakes the mass matrix; windows: every hmc_adapt_every transitions the step times exp(adapt_gain (rate - target)), the recording taking the last window's step (the seeding's tempered transitions always use windows)"
   run:
     type: object
     additionalProperties: false
