@@ -70,8 +70,8 @@ from depi.kernels.tail import (
 
 NAME = "hmc"
 TEMPLATES = ("gauss_newton", "energy_gradient", "hmc_workspace", "hmc_start", "leapfrog_steps", "hmc_propose",
-             "hmc_metropolis", "hmc_alpha", "hmc_diverging", "hmc_commit", "hmc_transition", "hmc_adapt", "hmc_energy", "hmc_run", "hmc_tail_run",
-             "hmc_advance", "hmc_find_step")  # fmt: skip
+             "hmc_metropolis", "hmc_alpha", "hmc_diverging", "hmc_commit", "hmc_transition", "hmc_adapt",
+             "hmc_energy", "hmc_run", "hmc_tail_run", "hmc_advance", "hmc_find_step")  # fmt: skip
 PRECONDITIONED = True
 #: Runtime estimate (workflow/rules/common.smk): ns per path value and leapfrog step,
 #: plus ns per band entry (2D per value: the two triangular solves, memory-bound once the

@@ -43,7 +43,8 @@ PRECONDITIONED = True
 NS_PER_SITE_STEP = hmc.NS_PER_SITE_STEP
 
 __all__ = ["DIMS", "NAME", "NS_PER_SITE_STEP", "PRECONDITIONED", "TEMPLATES", "State", "describe", "end_adaptation",
-           "find_step", "init", "preconditioned_rows", "restart_adaptation", "run", "schedule", "transition_seconds", "tuning"]
+           "find_step", "init", "preconditioned_rows", "restart_adaptation", "run", "schedule", "transition_seconds",
+           "tuning"]
 
 
 def describe(settings) -> str:
