@@ -44,11 +44,11 @@ import sys
 import time
 from pathlib import Path
 
-import arviz as az
 import numpy as np
 
 from depi import config
 from depi.burnin import seed_by_relaxation
+from depi.ess import ess_bulk
 from depi.experiment import make_problem, twin_data
 from depi.kernels import hmc
 from depi.relax import relax
@@ -90,7 +90,7 @@ def run_cell(D: int, m: int, warmup: int, record: int, seed_max: int, budget: fl
     wall, cpu = time.perf_counter() - w, time.process_time() - c
     n = trace.sample_sweep.size
     x = np.concatenate([trace.samples_path.reshape(n, -1), trace.samples_params], axis=1)[None]
-    ess = az.ess(az.convert_to_dataset(x), method="bulk")["x"].values
+    ess = ess_bulk(np.moveaxis(x, 2, 0))  # arviz's bulk ESS, all values at once (depi.ess)
     worst = float(ess[: -problem.K].min())
     seeding = None
     if (m + 1) * D <= seed_max:

@@ -1,14 +1,18 @@
-"""Multi-chain convergence diagnostics on the thinned samples, computed with arviz.
+"""Multi-chain convergence diagnostics on the thinned samples: arviz's numbers.
 
 Bulk and tail effective sample sizes and rank-normalised split R-hat (Vehtari et al.
-2021) for every path value x_a(n) and every parameter; the summary reports the worst
-of each and where it is. Chains sitting at clearly different action levels have found
+2021) for every path value x_a(n) and every parameter, by :mod:`depi.ess` (arviz's
+algorithm run on all values at once, equal to ``arviz.ess`` / ``arviz.rhat`` bit for
+bit, where arviz's per-value loop took 45 s for a tiny run); the summary reports the
+worst of each and where it is. Chains sitting at clearly different action levels have found
 different basins: their samples do not describe one posterior.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from depi import ess
 
 
 def common_draws(counts) -> int:
@@ -23,17 +27,13 @@ def convergence(draws: np.ndarray, names: list[str]) -> dict:
     Returns the worst bulk and tail ESS and R-hat with the name where each occurs, and
     the per-name arrays under ``ess_bulk``, ``ess_tail``, ``rhat``.
     """
-    import arviz as az
-
     draws = np.asarray(draws, dtype=float)
     if draws.ndim != 3 or draws.shape[2] != len(names):
         raise ValueError(f"draws: need shape (chain, draw, {len(names)}), got {draws.shape}")
     if draws.shape[0] < 2 or draws.shape[1] < 4:
         raise ValueError(f"draws: need at least 2 chains of 4 draws for R-hat, got {draws.shape[:2]}")
-    ds = az.convert_to_dataset(draws)
-    bulk = az.ess(ds, method="bulk")["x"].values
-    tail = az.ess(ds, method="tail")["x"].values
-    rhat = az.rhat(ds)["x"].values
+    x = np.moveaxis(draws, 2, 0)
+    bulk, tail, rhat = ess.ess_bulk(x), ess.ess_tail(x), ess.rhat(x)
     return {
         "ess_min": float(np.nanmin(bulk)), "ess_min_where": names[int(np.nanargmin(bulk))],
         "ess_tail_min": float(np.nanmin(tail)), "ess_tail_min_where": names[int(np.nanargmin(tail))],

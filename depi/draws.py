@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from depi import plots, provenance, storage
+from depi import ess, plots, provenance, storage
 from depi.config import ExperimentConfig
 from depi.diagnostics import common_draws, ebfmi
 from depi.experiment import load_data, make_problem
@@ -200,12 +200,11 @@ def write_draws(cfg: ExperimentConfig, twin_path: Path, checkpoints: list[list[P
 
 def worst_ess_path(idata) -> tuple[int, int, float]:
     """(time index n, component a, its bulk ESS) of the path value x_a(n) with the
-    smallest bulk ESS over the chains."""
-    import arviz as az
-
-    ess = az.ess(idata.posterior[["x"]], method="bulk")["x"].values
-    n, a = np.unravel_index(int(np.nanargmin(ess)), ess.shape)
-    return int(n), int(a), float(ess[n, a])
+    smallest bulk ESS over the chains (``arviz.ess``'s number, by :mod:`depi.ess`)."""
+    x = idata.posterior["x"].transpose("chain", "draw", "time", "component").values
+    bulk = ess.ess_bulk(np.moveaxis(x.reshape(x.shape[0], x.shape[1], -1), 2, 0)).reshape(x.shape[2:])
+    n, a = np.unravel_index(int(np.nanargmin(bulk)), bulk.shape)
+    return int(n), int(a), float(bulk[n, a])
 
 
 def trace_figure(cfg: ExperimentConfig, twin_path: Path, draws_path: Path, out: Path) -> None:
