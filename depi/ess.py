@@ -20,11 +20,11 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-from scipy import stats
-from scipy.fftpack import next_fast_len  # arviz's: 5-smooth sizes (scipy.fft's are 11-smooth)
-from scipy.stats.mstats import mquantiles
 
 from depi._jit import jit
+
+# scipy is imported where it is used: scipy.stats takes 0.7-0.9 s to import, and every
+# workflow job imports this module (through depi.draws), most of them without using it.
 
 __all__ = ["ess_bulk", "ess_tail", "rhat"]
 
@@ -42,6 +42,8 @@ def _split(x: np.ndarray) -> np.ndarray:
 
 def _z_scale(x: np.ndarray) -> np.ndarray:
     """Normal scores of the ranks (average ties) of each value's pooled draws."""
+    from scipy import stats
+
     S = x.shape[0]
     rank = stats.rankdata(x.reshape(S, -1), method="average", axis=1)
     size = rank.shape[1]
@@ -106,6 +108,8 @@ def _geyer(mean_acov, mean_var, var_plus, n_draw):
 
 def _ess(x: np.ndarray) -> np.ndarray:
     """arviz ``_ess`` of every value of ``x : (S, chain, draw)`` (chains already split)."""
+    from scipy.fftpack import next_fast_len  # arviz's: 5-smooth lengths (scipy.fft's are 11-smooth)
+
     x = np.asarray(x, dtype=float)
     S, n_chain, n_draw = x.shape
     out = np.full(S, np.nan)
@@ -183,6 +187,8 @@ def ess_bulk(x) -> np.ndarray:
 def ess_tail(x, prob=TAIL) -> np.ndarray:
     """Tail ESS: the smaller ESS of the indicators of the ``prob`` quantiles (split
     chains); ``arviz.ess(..., method="tail")``."""
+    from scipy.stats.mstats import mquantiles  # arviz's quantiles (R's type 7)
+
     out = np.full(x.shape[0], np.nan)
     ok = np.nonzero(_valid(x, 1))[0]
     if ok.size == 0:

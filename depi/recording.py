@@ -44,19 +44,34 @@ read the right way up, and a value read back from a recording is the negated y.
 from __future__ import annotations
 
 import errno
+import importlib
 import os
 import shutil
 import uuid
 from pathlib import Path
 
 import numpy as np
-import rerun as rr
-import rerun.blueprint as rrb
 
 from depi import storage
 from depi.burnin import Seeding
 from depi.problem import Observations
 from depi.sampler import Trace
+
+
+class _Deferred:
+    """A module imported at its first use: rerun takes about 0.5 s to import, and every
+    workflow job imports this module (through depi.chain), while only the recording
+    jobs log anything."""
+
+    def __init__(self, name: str):
+        self._name = name
+
+    def __getattr__(self, attr):
+        return getattr(importlib.import_module(self._name), attr)
+
+
+rr = _Deferred("rerun")
+rrb = _Deferred("rerun.blueprint")
 
 APP_ID = "depi"
 SWEEP, SEEDING = "sweep", "seeding"  # the timelines
