@@ -1,9 +1,9 @@
 """The summary's convergence diagnostics, arviz against depi.ess: bulk ESS, tail ESS and
 rank-normalised R-hat of every value, on draws of the main job's shape (4 chains x 2,000
-thinned draws of its 1,621 path values and f; AR(1) chains, autocorrelation 0.5, seeded),
+thinned draws of its 1,621 path values and f; AR(1) chains of autocorrelation --phi, seeded),
 back to back in one process; checks that the numbers are equal bit for bit.
 
-    python benchmarks/bench_diagnostics.py [--values 1621] [--chains 4] [--draws 2000]
+    python benchmarks/bench_diagnostics.py [--values 1621] [--chains 4] [--draws 2000] [--phi 0.5]
         [--arviz-values N]   # arviz on the first N values only (default: all)
 
 Prints seconds per call and per value for each, then one JSON object.
@@ -37,9 +37,10 @@ def main() -> None:
     ap.add_argument("--values", type=int, default=1621)
     ap.add_argument("--chains", type=int, default=4)
     ap.add_argument("--draws", type=int, default=2000)
+    ap.add_argument("--phi", type=float, default=0.5, help="autocorrelation (arviz's loop runs longer near 1)")
     ap.add_argument("--arviz-values", type=int, default=None)
     a = ap.parse_args()
-    d = draws(a.values, a.chains, a.draws)
+    d = draws(a.values, a.chains, a.draws, a.phi)
     x = np.moveaxis(d, 2, 0)
     ess.rhat(x[:2])  # load the jitted loops from Numba's cache (or compile them) first
     ess.ess_bulk(x[:2])
@@ -53,7 +54,7 @@ def main() -> None:
     t_arviz = time.perf_counter() - t0
     equal = all(np.array_equal(o[:k], t, equal_nan=True) for o, t in zip(ours, theirs))
     out = {
-        "values": a.values, "chains": a.chains, "draws": a.draws,
+        "values": a.values, "chains": a.chains, "draws": a.draws, "phi": a.phi,
         "depi_seconds": t_ours, "depi_ms_per_value": 1e3 * t_ours / a.values,
         "arviz_values": k, "arviz_seconds": t_arviz, "arviz_ms_per_value": 1e3 * t_arviz / k,
         "speedup": (t_arviz / k) / (t_ours / a.values), "bit_identical": equal,

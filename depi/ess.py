@@ -3,8 +3,10 @@ once: arviz 0.23's algorithm (Vehtari, Gelman, Simpson, Carpenter & Buerkner 202
 vectorised over the values.
 
 ``arviz.ess`` and ``arviz.rhat`` loop over the values of a variable in Python and run
-Geyer's initial monotone sequence with one ``np.mean`` per lag: about 30 ms a value,
-45 s for the 1,621 path values of a tiny 4-chain run, minutes for a long window. Here
+Geyer's initial monotone sequence with one ``np.mean`` per lag. Measured on the main
+job's shape (1,621 values, 4 chains x 2,000 draws; ``benchmarks/bench_diagnostics.py``)
+the three take 13.0 s with arviz and 6.7 s here for AR(1) chains of autocorrelation
+0.5, 16.3 s and 6.2 s at 0.95 (arviz's loop runs longer the slower a chain mixes). Here
 the same arithmetic runs on every value at once (ranks, the normal scores, the FFT
 autocovariances and every mean are batched numpy calls that reduce each value's numbers
 in the same order as arviz's per-value calls; the Geyer sequence is a jitted loop of the
@@ -23,8 +25,9 @@ import numpy as np
 
 from depi._jit import jit
 
-# scipy is imported where it is used: scipy.stats takes 0.7-0.9 s to import, and every
-# workflow job imports this module (through depi.draws), most of them without using it.
+# scipy is imported where it is used: scipy.stats takes 0.7-0.9 s to import (the tail
+# ESS's quantiles), and every workflow job imports this module (through depi.draws),
+# most of them without using it.
 
 __all__ = ["ess_bulk", "ess_tail", "rhat"]
 
@@ -40,14 +43,33 @@ def _split(x: np.ndarray) -> np.ndarray:
     return np.concatenate([x[:, :, :half], x[:, :, -half:]], axis=1)
 
 
-def _z_scale(x: np.ndarray) -> np.ndarray:
-    """Normal scores of the ranks (average ties) of each value's pooled draws."""
-    from scipy import stats
+def _average_ranks(rows: np.ndarray) -> np.ndarray:
+    """Ranks 1..n of each row's values, ties given their mean rank: scipy's
+    ``rankdata(method="average")`` (the first rank of a run of equal values + (its
+    length - 1) / 2, exact), from an unstable sort, which is 3 times faster than the
+    stable one scipy takes and leaves a run's ranks unchanged."""
+    order = np.argsort(rows, axis=1)
+    ordered = np.take_along_axis(rows, order, axis=1)
+    new = np.ones(rows.shape, dtype=bool)
+    new[:, 1:] = ordered[:, 1:] != ordered[:, :-1]
+    last_of_run = np.ones(rows.shape, dtype=bool)
+    last_of_run[:, :-1] = new[:, 1:]
+    rank = np.arange(1, rows.shape[1] + 1, dtype=float)
+    first = np.maximum.accumulate(np.where(new, rank, 0.0), axis=1)
+    last = np.minimum.accumulate(np.where(last_of_run, rank, np.inf)[:, ::-1], axis=1)[:, ::-1]
+    out = np.empty(rows.shape)
+    np.put_along_axis(out, order, first + (last - first) / 2, axis=1)
+    return out
 
-    S = x.shape[0]
-    rank = stats.rankdata(x.reshape(S, -1), method="average", axis=1)
+
+def _z_scale(x: np.ndarray) -> np.ndarray:
+    """Normal scores of the ranks (average ties) of each value's pooled draws
+    (``scipy.stats.norm.ppf`` is ``scipy.special.ndtri``)."""
+    from scipy.special import ndtri
+
+    rank = _average_ranks(x.reshape(x.shape[0], -1))
     size = rank.shape[1]
-    return stats.norm.ppf((rank - _BLOM) / (size - 2 * _BLOM + 1)).reshape(x.shape)
+    return ndtri((rank - _BLOM) / (size - 2 * _BLOM + 1)).reshape(x.shape)
 
 
 def _over_chains(a: np.ndarray) -> np.ndarray:
