@@ -3,8 +3,9 @@
 Bulk and tail effective sample sizes and rank-normalised split R-hat (Vehtari et al.
 2021) for every path value x_a(n) and every parameter, by :mod:`depi.ess` (arviz's
 algorithm run on all values at once, equal to ``arviz.ess`` / ``arviz.rhat`` bit for
-bit, 2-2.6 times faster); the summary reports the worst of each and where it is. Chains sitting at clearly different action levels have found
-different basins: their samples do not describe one posterior.
+bit, 2-2.6 times faster); the summary reports the worst of each and where it is.
+Chains sitting at clearly different action levels have found different basins: their
+samples do not describe one posterior.
 """
 
 from __future__ import annotations
