@@ -197,6 +197,25 @@ def test_tail_chunks_are_bit_identical(cubic):
     assert np.isfinite(t_whole.sample_energy).all() and t_whole.sample_energy[-1] == whole.kernels["hmc"].energy[1]
 
 
+@pytest.mark.parametrize("rule", ["dual-averaging", "windows"])
+def test_the_step_adapts_on_the_integrator_not_on_the_jacobian(cubic, rule):
+    """With an integration time, the change of L over a trajectory does not shrink with
+    the step, so the acceptance of the whole energy change saturates below the target on
+    this posterior; adapted on it, the step fell to about 0.0003 (0.0015 of hmc_step,
+    the leapfrog count at its cap: the prediction experiment's collapsed chain). The
+    step adapts on the integrator's own energy error, and stays above the summary's
+    collapse threshold; the whole test still decides the chain (it accepts less)."""
+    from depi.diagnostics import STEP_COLLAPSE
+
+    s = SamplerSettings(kernel="hmc", burnin="relax", relax_starts=1, hmc_warmup=1_000, hmc_trajectory=1.0,
+                        hmc_adaptation=rule, thin=1)  # fmt: skip
+    state = init_state(cubic, s, 1)
+    sample(cubic, s, state, s.burnin_sweeps)
+    trace = sample(cubic, s, state, 1_000)
+    assert state.kernels["hmc"].step[0] > STEP_COLLAPSE * s.hmc_step
+    assert np.nanmean(trace.accept[:, 2]) < s.hmc_target_accept - 0.15  # L's change rejects on its own
+
+
 def test_head_target_keeps_the_types(cubic):
     """The head's target is views of the same dtypes and layouts (no recompilation)."""
     t = cubic.target

@@ -70,8 +70,8 @@ from depi.kernels.tail import (
 
 NAME = "hmc"
 TEMPLATES = ("gauss_newton", "energy_gradient", "hmc_workspace", "hmc_start", "leapfrog_steps", "hmc_propose",
-             "hmc_metropolis", "hmc_alpha", "hmc_diverging", "hmc_commit", "hmc_transition", "hmc_adapt",
-             "hmc_energy", "hmc_run", "hmc_tail_run", "hmc_advance", "hmc_find_step")  # fmt: skip
+             "hmc_metropolis", "hmc_metropolis_split", "hmc_alpha", "hmc_diverging", "hmc_commit", "hmc_transition",
+             "hmc_adapt", "hmc_energy", "hmc_run", "hmc_tail_run", "hmc_advance", "hmc_find_step")  # fmt: skip
 PRECONDITIONED = True
 #: Runtime estimate (workflow/rules/common.smk): ns per path value and leapfrog step,
 #: plus ns per band entry (2D per value: the two triangular solves, memory-bound once the
@@ -419,6 +419,16 @@ def hmc_metropolis(inside, dH, rng):
     return dH <= 0.0 or u < np.exp(-dH)  # a NaN dH fails both tests: rejected
 
 
+def hmc_metropolis_split(inside, dH, dH_int, rng):
+    """:func:`hmc_metropolis` on dH, and with the same uniform whether dH_int alone (the
+    integrator's part of dH) would have been accepted; returns both. (The same one
+    uniform, only when ``inside``, so the chain is :func:`hmc_metropolis`'s.)"""
+    if not inside:
+        return False, False
+    u = rng.random()
+    return dH <= 0.0 or u < np.exp(-dH), dH_int <= 0.0 or u < np.exp(-dH_int)
+
+
 def hmc_diverging(inside, dH):
     """Whether a trajectory that stayed ``inside`` the parameters' bounds diverged: its
     energy error dH is above :data:`MAX_DELTA_H` or not finite."""
@@ -577,7 +587,14 @@ def hmc_tail_run(path, params, state, target, head, sched, leap, rng, s0, n_iter
             L_new = tail_solve(trial, work[1], target, n0, w, ws)
             inside = np.isfinite(L_new)
         dH = (a_new + 0.5 * kinetic1 + L_new) - h_end
-        accepted = hmc_metropolis(inside, dH, rng)
+        # With an integration time the trajectory's length, and so the change of L, does
+        # not shrink with the step: the acceptance of dH saturates (at about 0.8 on the
+        # prediction posterior) and adapting on it drives the step towards 0. The step
+        # then adapts on the integrator's own energy error, dH without the change of L
+        # (with a fixed count of steps a smaller step also shortens the trajectory, and
+        # it adapts on dH). The chain's test is on dH either way (exact).
+        dH_int = (a_new + 0.5 * kinetic1) - (a_cur[0] + 0.5 * kinetic0) if leap.time > 0.0 else dH
+        accepted, integrated = hmc_metropolis_split(inside, dH, dH_int, rng)
         diverging = hmc_diverging(within, dH)
         if accepted:
             h_end = a_new + 0.5 * kinetic1 + L_new
@@ -595,7 +612,7 @@ def hmc_tail_run(path, params, state, target, head, sched, leap, rng, s0, n_iter
         if refreshed:
             tail_residuals(path, params, target, n0, w)
         count_whole_move(rec.acc_window, accepted)
-        hmc_adapt(state, sched, s, accepted, hmc_alpha(inside, dH))
+        hmc_adapt(state, sched, s, integrated, hmc_alpha(inside, dH_int))
         hmc_energy(state, rec, s, h_end)
         record_energy(rec, s, h_end, diverging)
         record_step(rec, s, 1.0, path, params, target, Fc, g, False)
