@@ -24,8 +24,9 @@ Samplers (run lengths times ``--scale``):
   float64, where U(X, p) is A0 of the same problem written in jax.numpy (the model's
   vector field in jax.numpy, the same weights, inputs and measurement term; +inf
   outside the parameters' bounds: the same target, exp(-A0) times a uniform prior on
-  (X, p) directly). Before sampling, U and its gradient are checked against depi's
-  ``Problem.action`` and ``Problem.gradient`` at the start point (relative 1e-9). The
+  (X, p) directly). Before sampling, U is checked against depi's ``Problem.action`` at
+  the start point, and U and its gradient against ``Problem.gradient`` at the start with
+  its path moved slightly (relative 1e-9; at a minimum the gradient cancels to rounding). The
   chain is ``mcmc.warmup(..., collect_warmup=True)`` then ``mcmc.run(...)``, which is
   what ``mcmc.run`` alone does in one loop; split so that the leapfrog steps of the
   warm-up are counted too (``mcmc.get_extra_fields()["num_steps"]`` after each).
@@ -218,10 +219,17 @@ def run_nuts(problem, start, warmup, draws, seed=0, dense=False, compile_first=T
     potential = jax_potential(problem)
     z0 = {"x": jax.numpy.asarray(start[0], dtype=jax.numpy.float64),
           "p": jax.numpy.asarray(start[1], dtype=jax.numpy.float64)}  # fmt: skip
-    # The same potential as depi's: value and gradient at the start point.
-    u, grad = jax.value_and_grad(potential)(z0)
-    a0, g_path, g_params = problem.gradient(*start)
-    assert abs(float(u) - problem.action(*start)) <= 1e-9 * abs(a0), (float(u), problem.action(*start))
+    # The same potential as depi's: the value at the start point, and value and gradient
+    # at the start with its path moved by 1e-3 of each component's spread. (At a minimum
+    # the gradient is a sum of large terms that cancel to about 0; on nakl, Rf = 1e8,
+    # the two sums' rounding differed by 1e-7 of the largest component, 0.15, while at the
+    # moved point they agree to 4e-14 of it.)
+    a_start = problem.action(*start)
+    assert abs(float(potential(z0)) - a_start) <= 1e-9 * abs(a_start), (float(potential(z0)), a_start)
+    path1 = start[0] + 1e-3 * start[0].std(axis=0) * np.random.default_rng(0).standard_normal(start[0].shape)
+    u, grad = jax.value_and_grad(potential)({"x": jax.numpy.asarray(path1), "p": z0["p"]})
+    a1, g_path, g_params = problem.gradient(path1, start[1])
+    assert abs(float(u) - a1) <= 1e-9 * abs(a1), (float(u), a1)
     scale = max(np.max(np.abs(g_path)), np.max(np.abs(g_params)))
     assert np.max(np.abs(np.asarray(grad["x"]) - g_path)) <= 1e-9 * scale
     assert np.max(np.abs(np.asarray(grad["p"]) - g_params)) <= 1e-9 * scale
