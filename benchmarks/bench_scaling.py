@@ -99,7 +99,8 @@ def run_cell(D: int, m: int, warmup: int, record: int, seed_max: int, budget: fl
         seed_by_relaxation(problem, s1, np.random.default_rng(0))
         seeding = time.perf_counter() - t0
     rec = trace.trace_sweep >= warmup
-    out = {"D": D, "m": m, "values": (m + 1) * D + problem.K, "transitions": warmup + record, "recorded": record,
+    out = {"D": D, "m": m, "values": (m + 1) * D + problem.K, "transitions": warmup + record, "warmup": warmup,
+           "recorded": record,
            "seconds": wall, "cpu_seconds": cpu, "seconds_per_transition": wall / (warmup + record),
            "ess_worst": worst, "ess_params": float(ess[-problem.K:].min()), "ess_per_s_worst": worst / wall,
            "cpu_s_per_ess_worst": cpu / worst, "step": float(state.kernels["hmc"].step[0]),
@@ -175,8 +176,9 @@ def main(argv=None) -> int:
     if args.figure:
         figure(cells, a, b, args.figure)
     print(f"load average at end: {' '.join(f'{v:.2f}' for v in os.getloadavg())}", flush=True)
+    # The settings of the cells run here (each cell's own: its "warmup" and "recorded").
     print(json.dumps({"cost_exponent_m": a, "cost_exponent_D": b, "warmup": args.warmup, "record": args.record,
-                      "leapfrog": args.leapfrog,
+                      "leapfrog": args.leapfrog, "cells_from": str(args.cells_from) if args.cells_from else None,
                       "cells": cells}))  # fmt: skip
     return 0
 
