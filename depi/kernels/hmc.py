@@ -413,10 +413,7 @@ def hmc_propose(state, target, leap, rng, work):
 def hmc_metropolis(inside, dH, rng):
     """The Metropolis test on the energy change dH of a trajectory that stayed inside
     the bounds (one uniform drawn only then)."""
-    if not inside:
-        return False
-    u = rng.random()
-    return dH <= 0.0 or u < np.exp(-dH)  # a NaN dH fails both tests: rejected
+    return hmc_metropolis_split(inside, dH, dH, rng)[0]
 
 
 def hmc_metropolis_split(inside, dH, dH_int, rng):
@@ -425,7 +422,7 @@ def hmc_metropolis_split(inside, dH, dH_int, rng):
     uniform, only when ``inside``, so the chain is :func:`hmc_metropolis`'s.)"""
     if not inside:
         return False, False
-    u = rng.random()
+    u = rng.random()  # a NaN dH fails both tests: rejected
     return dH <= 0.0 or u < np.exp(-dH), dH_int <= 0.0 or u < np.exp(-dH_int)
 
 
