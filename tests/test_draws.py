@@ -248,18 +248,22 @@ def test_a_huge_step_diverges_and_is_flagged():
     assert np.mean([_accepted(t).mean() for _, t in chains]) > 0.6
 
 
-def test_leaving_the_bounds_is_no_divergence():
+def test_a_bound_reflects_the_trajectory_and_is_no_divergence():
     model, twin, action = LINEAR
     # p's posterior sd is about 8 with these data; bounds of width 0.2 around the truth cut it to a thin slab, and
-    # the initial step 0.5 (no warm-up) moves p across it: most trajectories leave the bounds and are rejected.
-    # With the wide bounds the same step is accepted mostly (so the rejections are the bounds'), and neither
+    # the initial step 0.5 (no warm-up) moves p across it within a leapfrog step. Trajectories are reflected at the
+    # bounds (depi.kernels.hmc.reflect_drift): measured, acceptance 0.49 and 0.52 with the slab (0.84 and 0.87 with
+    # the wide bounds; before the reflections every trajectory left the slab and was rejected, acceptance 0 and p
+    # never moved), p stays within the slab and spreads over it (sd 0.060; uniform on it: 0.058), and neither
     # counts a divergence.
     sampler = {**LINEAR_SAMPLER, "hmc_warmup": 0, "hmc_leapfrog": 4, "hmc_step": 0.5}
     _, _, wide, idata_wide = _in_process(model, twin, sampler, action)
     tight = {**model, "bounds": {"p": [0.9, 1.1]}}
     _, _, narrow, idata_narrow = _in_process(tight, twin, sampler, action)
     assert np.mean([_accepted(t).mean() for _, t in wide]) > 0.6
-    assert np.mean([_accepted(t).mean() for _, t in narrow]) < 0.4
+    assert np.mean([_accepted(t).mean() for _, t in narrow]) > 0.3
+    p = idata_narrow.posterior["p"].values
+    assert 0.9 <= p.min() and p.max() <= 1.1 and p.std() > 0.02
     assert not idata_wide.sample_stats["diverging"].values.any()
     assert not idata_narrow.sample_stats["diverging"].values.any()
 

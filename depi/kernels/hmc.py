@@ -42,11 +42,16 @@ Divergence (:func:`hmc_diverging`): the energy error dH at the trajectory's end 
 :data:`MAX_DELTA_H` = 1000 or is not finite (NaN: the model's values overflowed, or the
 unobserved tail could not be re-solved, :mod:`depi.kernels.tail`), NumPyro's rule for
 its fixed-length HMC (Stan's NUTS applies the same threshold at every leapfrog step;
-Stan's fixed-length HMC flags none). A trajectory that leaves a parameter's bounds is
-rejected without counting as divergent: the bound is the prior's wall, part of the
-target and not a failure of the integrator (Stan and NumPyro sample bounded parameters
-in unconstrained coordinates and never meet one), and with a posterior against a bound
-such exits are common (README, The draws in ArviZ).
+Stan's fixed-length HMC flags none).
+
+Bounds (:func:`reflect_drift`): a parameter that reaches its bound within a leapfrog
+drift is reflected there (Neal 2011, section 5.1), in the mass matrix's metric, so the
+trajectory goes on inside the bounds with its energy unchanged by the wall; only a drift
+that would need more than :data:`MAX_REFLECTIONS` reflections is stopped and rejected,
+without counting as divergent (the bound is the prior's wall, part of the target, not a
+failure of the integrator). Rejecting every trajectory that touched a bound, as the
+kernel did before, drove the warm-up's step towards 0 where the posterior leans on one
+(tests/test_bounds.py: 0.00058 against 0.79 without the bound).
 """
 
 from typing import NamedTuple
@@ -69,7 +74,7 @@ from depi.kernels.tail import (
 )
 
 NAME = "hmc"
-TEMPLATES = ("gauss_newton", "energy_gradient", "hmc_workspace", "hmc_start", "leapfrog_steps", "hmc_propose",
+TEMPLATES = ("gauss_newton", "energy_gradient", "hmc_workspace", "reflections", "reflect_drift", "hmc_start", "leapfrog_steps", "hmc_propose",
              "hmc_metropolis", "hmc_metropolis_split", "hmc_alpha", "hmc_diverging", "hmc_commit", "hmc_transition",
              "hmc_adapt", "hmc_energy", "hmc_run", "hmc_tail_run", "hmc_advance", "hmc_find_step")  # fmt: skip
 PRECONDITIONED = True
@@ -85,6 +90,9 @@ MAX_DELTA_H = 1000.0
 #: default tree depth): where the step has collapsed, ceil(T / eps0) would be unbounded
 #: work per transition; the summary warns of the collapse.
 MAX_LEAPFROG = 1024
+#: The most reflections at the parameters' bounds within one drift of the leapfrog
+#: (:func:`reflect_drift`); more (a step far wider than the bounds) rejects the trajectory.
+MAX_REFLECTIONS = 100
 
 
 class State(NamedTuple):
@@ -320,15 +328,42 @@ def energy_gradient(z, work, target, gz):
     return a0
 
 
-def hmc_workspace(m1, D, K, R, band):
+def hmc_workspace(m1, D, K, R, band, border):
     """Scratch arrays of a gradient kernel: (path, params, Fc, g, dx, dp, gpath, gparams,
     z, zc, gz, gc, p, v), a (2,) array: the current A0, and the energy H at the end of
     the last transition; then the mass matrix factor's two solve layouts made from
-    ``band`` (:mod:`depi.kernels.banded`)."""
+    ``band`` (:mod:`depi.kernels.banded`), and the reflections at the parameters'
+    bounds (:func:`reflections`)."""
     S = m1 * D + K
+    rowf = rows_forward(band)
+    U, Wm, c = reflections(rowf, border)
     return (np.empty((m1, D)), np.empty(K), np.empty((m1, D)), np.empty((m1 - 1, D)), np.empty(R), np.empty(K),
             np.empty((m1, D)), np.empty(K), np.empty(S), np.empty(S), np.empty(S), np.empty(S), np.empty(S),
-            np.empty(S), np.empty(2), columns(band), rows_forward(band))  # fmt: skip
+            np.empty(S), np.empty(2), columns(band), rowf, U, Wm, c)  # fmt: skip
+
+
+def reflections(rowf, border):
+    """What a reflection at parameter k's bound needs, for the mass matrix M = L L^T:
+    ``U[k]`` = L^{-1} e_k restricted to the K parameter rows (L is block lower
+    triangular with the parameters last, so it is zero on the path), ``Wm[k]`` = M^{-1}
+    e_k = L^{-T} L^{-1} e_k (all N + K coordinates) and ``c[k]`` = (M^{-1})_kk = |U[k]|^2."""
+    K = border.shape[1]
+    N = border.shape[0] - K
+    U = np.zeros((K, K))
+    Wm = np.zeros((K, N + K))
+    c = np.zeros(K)
+    for k in range(K):
+        # L_S u = e_k (forward), the parameter block of L^{-1} e_k
+        for i in range(K):
+            s = 1.0 if i == k else 0.0
+            for j in range(i):
+                s -= border[N + i, j] * U[k, j]
+            U[k, i] = s / border[N + i, i]
+        for i in range(K):
+            Wm[k, N + i] = U[k, i]
+            c[k] += U[k, i] * U[k, i]
+        solve_upper(rowf, border, Wm[k])
+    return U, Wm, c
 
 
 @inline
@@ -358,19 +393,67 @@ def leapfrog_steps(n_leap, traj, eps0):
     return max(1, min(MAX_LEAPFROG, int(np.ceil(traj / eps0 - 1e-9))))
 
 
+@inline
+def reflect_drift(z, p, v, eps, lo, hi, N, U, Wm, c):
+    """The leapfrog's drift z += eps v (v = M^{-1} p in z's coordinates, p whitened: v =
+    L^{-T} p) with the parameters kept within their bounds by reflection (Neal 2011,
+    "MCMC using Hamiltonian dynamics", section 5.1): where parameter k reaches lo_k or
+    hi_k, the momentum is reflected in the mass matrix's metric, p <- p - 2 (v_k / c_k)
+    L^{-1} e_k, which turns v_k into -v_k (v <- v - 2 (v_k / c_k) M^{-1} e_k) and keeps
+    |p|^2, and the drift goes on for the rest of eps. Each reflection is a linear
+    involution of p, so the drift stays volume-preserving and reversible, the Metropolis
+    test on H stays exact, and a trajectory is no longer rejected for touching a bound
+    (which made the warm-up's step collapse towards 0 where the posterior leans on one).
+    In place on z, p, v; False where a drift would need more than MAX_REFLECTIONS."""
+    S = z.shape[0]
+    K = lo.shape[0]
+    left = eps
+    for _ in range(MAX_REFLECTIONS + 1):
+        hit = -1
+        t_hit = left
+        for k in range(K):
+            vk = v[N + k]
+            if vk > 0.0:
+                t = (hi[k] - z[N + k]) / vk
+            elif vk < 0.0:
+                t = (lo[k] - z[N + k]) / vk
+            else:
+                continue
+            if t < t_hit:
+                t_hit = t
+                hit = k
+        if hit < 0:
+            for i in range(S):
+                z[i] += left * v[i]
+            return True
+        t_hit = max(t_hit, 0.0)
+        for i in range(S):
+            z[i] += t_hit * v[i]
+        z[N + hit] = hi[hit] if v[N + hit] > 0.0 else lo[hit]
+        a = 2.0 * v[N + hit] / c[hit]
+        for i in range(K):
+            p[N + i] -= a * U[hit, i]
+        for i in range(S):
+            v[i] -= a * Wm[hit, i]
+        left -= t_hit
+    return False
+
+
 def hmc_propose(state, target, leap, rng, work):
     """The leapfrog trajectory of one transition from the workspace's current point
     (``hmc_start``) to z, gz (and the workspace's path and parameters): the steps of
     ``leap`` (:class:`depi.kernels.common.Leapfrog`, :func:`leapfrog_steps`). Returns (inside,
-    A0 at z, |p|^2 at the start, |p|^2 at the end); ``inside`` is False when a parameter
-    left its bounds (the trajectory stops there and is rejected)."""
+    A0 at z, |p|^2 at the start, |p|^2 at the end). A parameter that reaches its bound
+    is reflected there (:func:`reflect_drift`); ``inside`` is False only when a drift
+    would take more than :data:`MAX_REFLECTIONS` reflections (the trajectory stops there
+    and is rejected)."""
     N = work[0].shape[0] * work[0].shape[1]
     K = work[1].shape[0]
     S = N + K
     lo, hi = target.lo, target.hi
     border = state.border
     z, zc, gz, gc, p, v, a_cur = work[8], work[9], work[10], work[11], work[12], work[13], work[14]
-    cols, rowf = work[15], work[16]
+    cols, rowf, U, Wm, c = work[15], work[16], work[17], work[18], work[19]
     n_leap = leapfrog_steps(leap.n, leap.time, state.step[0])
     eps = state.step[0] * (1.0 + leap.jitter * (2.0 * rng.random() - 1.0))
     kinetic0 = 0.0
@@ -389,12 +472,8 @@ def hmc_propose(state, target, leap, rng, work):
         for i in range(S):
             v[i] = p[i]
         solve_upper(rowf, border, v)
-        for i in range(S):
-            z[i] += eps * v[i]
-        for k in range(K):
-            if z[N + k] < lo[k] or z[N + k] > hi[k]:
-                inside = False
-        if not inside:
+        if not reflect_drift(z, p, v, eps, lo, hi, N, U, Wm, c):
+            inside = False
             break
         a_new = energy_gradient(z, work, target, gz)
         for i in range(S):
@@ -530,7 +609,7 @@ def hmc_run(path, params, state, target, sched, leap, rng, s0, n_iter, rec):
     """Transitions s0 .. s0 + n_iter - 1, recorded: ``path``, ``params``, ``state`` and
     ``rec`` in place."""
     m1, D = path.shape
-    work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band)
+    work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band, state.border)
     hmc_start(path, params, target, work)
     for s in range(s0, s0 + n_iter):
         accepted, diverging, alpha = hmc_transition(path, params, state, target, leap, rng, work)
@@ -562,7 +641,7 @@ def hmc_tail_run(path, params, state, target, head, sched, leap, rng, s0, n_iter
     for n in range(n0 + 1):
         for a in range(D):
             hpath[n, a] = path[n, a]
-    work = hmc_workspace(n0 + 1, D, K, R, state.band)
+    work = hmc_workspace(n0 + 1, D, K, R, state.band, state.border)
     ws = tail_workspace(D, R, K)
     w = np.empty((m1 - 1 - n0, D))
     w_new = np.empty((m1 - 1 - n0, D))
@@ -618,7 +697,7 @@ def hmc_tail_run(path, params, state, target, head, sched, leap, rng, s0, n_iter
 def hmc_advance(path, params, state, target, sched, leap, rng, n_iter):
     """``n_iter`` transitions, not recorded (numbered from 0 for the adaptation)."""
     m1, D = path.shape
-    work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band)
+    work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band, state.border)
     hmc_start(path, params, target, work)
     for s in range(n_iter):
         accepted, _, alpha = hmc_transition(path, params, state, target, leap, rng, work)
@@ -632,7 +711,7 @@ def hmc_find_step(path, params, state, target, one, rng):
     first try was on, eps0 doubles (above) or halves (below); the first eps0 past 0.8 is
     kept. The chain's point is not moved (only ``rng`` and eps0 change)."""
     m1, D = path.shape
-    work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band)
+    work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band, state.border)
     hmc_start(path, params, target, work)
     a0 = work[14][0]
     direction = 0

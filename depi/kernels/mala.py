@@ -71,7 +71,7 @@ def run(kernels, target, settings, sched, path, params, state, rng, s0, n, rec) 
 def mala_run(path, params, state, target, sched, leap, rng, s0, n_iter, rec):
     """Transitions s0 .. s0 + n_iter - 1, recorded, in place."""
     m1, D = path.shape
-    work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band)
+    work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band, state.border)
     hmc_start(path, params, target, work)
     for s in range(s0, s0 + n_iter):
         accepted, diverging, alpha = hmc_transition(path, params, state, target, leap, rng, work)
