@@ -173,7 +173,7 @@ def test_warmup_metric_is_the_average_of_the_gauss_newton_hessians_at_its_states
     from depi.gauss_newton import gauss_newton_matrix
     from depi.schedule import metric_points
 
-    problem = random_problem("lorenz96", 6, 12, 8)  # (with other seeds F sits at its bound 0 and no move is accepted)
+    problem = random_problem("lorenz96", 6, 12, 8)  # (a draw whose F lies away from its bound 0)
     cfg = SamplerSettings(kernel="hmc", burnin="relax", relax_starts=1, relax_ladder=3, relax_transitions=5,
                           hmc_warmup=40, hmc_trajectory=1.6, hmc_metric_states=3, thin=1)  # fmt: skip
     collect, refresh = metric_points(cfg)
