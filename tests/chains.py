@@ -4,8 +4,22 @@ and the Monte Carlo standard error of their means."""
 import arviz as az
 import numpy as np
 
+from depi.models import get_model
 from depi.moments import merge_all
+from depi.problem import Observations, Problem
 from depi.sampler import init_state, sample
+
+
+def linear_problem(bounds=None):
+    """The linear model's exactly Gaussian posterior (tests/naive.py solves it): D = 4,
+    m = 10, every component observed at even n, Rm = Rf = 4; ``bounds`` on its parameter p."""
+    D, m = 4, 10
+    rng = np.random.default_rng(11)
+    mask = np.zeros((m + 1, D), bool)
+    mask[::2, :] = True
+    y = rng.normal(1.0, 1.0, size=(m + 1, D))
+    return Problem(get_model("linear"), Observations(np.where(mask, y, np.nan), mask, 0.3), Rm=4.0, Rf=4.0,
+                   measurement="gaussian", bounds=bounds)  # fmt: skip
 
 
 def run_chains(problem, cfg, seeds, record):

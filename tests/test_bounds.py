@@ -10,12 +10,10 @@ conditional, so every mean and RMS is known exactly."""
 import naive
 import numpy as np
 import pytest
-from chains import mcse, run_chains
+from chains import linear_problem, mcse, run_chains
 from scipy.stats import truncnorm
 
-from depi.models import get_model
-from depi.problem import Observations, Problem
-from depi.sampler import SamplerSettings
+from depi.sampler import SamplerSettings, init_state, sample
 
 Z = 4.0  # allowed deviation in Monte Carlo standard errors (45 values), as test_gaussian_posterior
 CHAINS = 4
@@ -23,16 +21,6 @@ RECORD = 20_000
 #: config.yaml's HMC (integration time, dual averaging) on the seeding by relaxations.
 HMC = dict(kernel="hmc", burnin="relax", relax_starts=2, hmc_warmup=1_000, hmc_trajectory=2.4,
            hmc_adaptation="dual-averaging", thin=1)  # fmt: skip
-
-
-def linear_problem(bounds=None):
-    m, D = 10, 4
-    rng = np.random.default_rng(11)
-    mask = np.zeros((m + 1, D), bool)
-    mask[::2, :] = True
-    y = rng.normal(1.0, 1.0, size=(m + 1, D))
-    return Problem(get_model("linear"), Observations(np.where(mask, y, np.nan), mask, 0.3), Rm=4.0, Rf=4.0,
-                   measurement="gaussian", bounds=bounds)  # fmt: skip
 
 
 def truncated_moments(mean, cov, lo, hi):
@@ -104,8 +92,6 @@ def test_the_step_does_not_collapse_at_the_bound(free):
     cfg = SamplerSettings(**HMC)
     steps = []
     for bounds in (None, ((mean[-1] - 0.25 * sd_p, mean[-1] + 4.0 * sd_p),)):
-        from depi.sampler import init_state, sample
-
         pr = problem if bounds is None else linear_problem(bounds=bounds)
         state = init_state(pr, cfg, 7)
         trace = sample(pr, cfg, state, cfg.burnin_sweeps + 200)

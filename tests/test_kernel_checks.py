@@ -7,12 +7,12 @@ from collections import namedtuple
 import arviz as az
 import numpy as np
 import pytest
+from chains import linear_problem
 
 from depi.diagnostics import EBFMI_MIN, ebfmi, kernel_warnings
 from depi.gauss_newton import gauss_newton_factor
 from depi.kernels import KERNELS
-from depi.models import get_model
-from depi.problem import Observations, Problem
+from depi.problem import Problem
 from depi.reduce import recorded_acceptance
 from depi.sampler import SamplerSettings, init_state, sample
 
@@ -21,13 +21,7 @@ RECORD = 3000
 
 @pytest.fixture(scope="module")
 def problem():
-    D, m = 4, 10
-    rng = np.random.default_rng(11)
-    mask = np.zeros((m + 1, D), bool)
-    mask[::2, :] = True
-    y = rng.normal(1.0, 1.0, size=(m + 1, D))
-    return Problem(get_model("linear"), Observations(np.where(mask, y, np.nan), mask, 0.3), Rm=4.0, Rf=4.0,
-                   measurement="gaussian")  # fmt: skip
+    return linear_problem()
 
 
 def checks(problem, settings, metric_scale=1.0, shift=0.0, chains=2):
