@@ -74,9 +74,9 @@ from depi.kernels.tail import (
 )
 
 NAME = "hmc"
-TEMPLATES = ("gauss_newton", "energy_gradient", "hmc_workspace", "reflections", "reflect_drift", "hmc_start", "leapfrog_steps", "hmc_propose",
-             "hmc_metropolis", "hmc_metropolis_split", "hmc_alpha", "hmc_diverging", "hmc_commit", "hmc_transition",
-             "hmc_adapt", "hmc_energy", "hmc_run", "hmc_tail_run", "hmc_advance", "hmc_find_step")  # fmt: skip
+TEMPLATES = ("gauss_newton", "energy_gradient", "hmc_workspace", "reflections", "reflect_drift", "hmc_start",
+             "leapfrog_steps", "hmc_propose", "hmc_metropolis", "hmc_metropolis_split", "hmc_alpha", "hmc_diverging",
+             "hmc_commit", "hmc_transition", "hmc_adapt", "hmc_energy", "hmc_run", "hmc_tail_run", "hmc_advance", "hmc_find_step")  # fmt: skip
 PRECONDITIONED = True
 #: Runtime estimate (workflow/rules/common.smk): ns per path value and leapfrog step,
 #: plus ns per band entry (2D per value: the two triangular solves, memory-bound once the
@@ -335,32 +335,28 @@ def hmc_workspace(m1, D, K, R, band, border):
     ``band`` (:mod:`depi.kernels.banded`), and the reflections at the parameters'
     bounds (:func:`reflections`)."""
     S = m1 * D + K
-    rowf = rows_forward(band)
-    U, Wm, c = reflections(rowf, border)
+    cols, rowf = columns(band), rows_forward(band)
+    U, Wm, c = reflections(cols, rowf, border)
     return (np.empty((m1, D)), np.empty(K), np.empty((m1, D)), np.empty((m1 - 1, D)), np.empty(R), np.empty(K),
             np.empty((m1, D)), np.empty(K), np.empty(S), np.empty(S), np.empty(S), np.empty(S), np.empty(S),
-            np.empty(S), np.empty(2), columns(band), rowf, U, Wm, c)  # fmt: skip
+            np.empty(S), np.empty(2), cols, rowf, U, Wm, c)  # fmt: skip
 
 
-def reflections(rowf, border):
+def reflections(cols, rowf, border):
     """What a reflection at parameter k's bound needs, for the mass matrix M = L L^T:
-    ``U[k]`` = L^{-1} e_k restricted to the K parameter rows (L is block lower
-    triangular with the parameters last, so it is zero on the path), ``Wm[k]`` = M^{-1}
-    e_k = L^{-T} L^{-1} e_k (all N + K coordinates) and ``c[k]`` = (M^{-1})_kk = |U[k]|^2."""
+    ``U[k]`` = L^{-1} e_k on the K parameter rows (L is block lower triangular with the
+    parameters last, so L^{-1} e_k is zero on the path), ``Wm[k]`` = M^{-1} e_k = L^{-T}
+    L^{-1} e_k (all N + K coordinates) and ``c[k]`` = (M^{-1})_kk = |U[k]|^2."""
     K = border.shape[1]
     N = border.shape[0] - K
     U = np.zeros((K, K))
     Wm = np.zeros((K, N + K))
     c = np.zeros(K)
     for k in range(K):
-        # L_S u = e_k (forward), the parameter block of L^{-1} e_k
+        Wm[k, N + k] = 1.0
+        solve_lower(cols, border, Wm[k])
         for i in range(K):
-            s = 1.0 if i == k else 0.0
-            for j in range(i):
-                s -= border[N + i, j] * U[k, j]
-            U[k, i] = s / border[N + i, i]
-        for i in range(K):
-            Wm[k, N + i] = U[k, i]
+            U[k, i] = Wm[k, N + i]
             c[k] += U[k, i] * U[k, i]
         solve_upper(rowf, border, Wm[k])
     return U, Wm, c
