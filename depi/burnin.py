@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from depi.gauss_newton import factor, gauss_newton_factor, gauss_newton_matrix
+from depi.gauss_newton import factor, gauss_newton_factor, gauss_newton_matrix, mass_matrix
 from depi.kernels import hmc
 from depi.kernels.common import Schedule
 from depi.kernels.tail import head_rows
@@ -152,7 +152,7 @@ def hmc_transitions(problem: Problem, beta: float, path, params, rng, step, n: i
     at the start and adapting ``step[0]`` every ``hmc_adapt_every`` (the windowed rule: the
     step carries from rung to rung; nothing recorded)."""
     target = problem.target._replace(Rf=beta * problem.target.Rf)
-    band, border = gauss_newton_factor(problem, path, params, beta=beta)
+    band, border = mass_matrix(*gauss_newton_factor(problem, path, params, beta=beta))
     state = hmc.init(problem, settings)._replace(step=step, band=band, border=border)
     sched = Schedule(0, 1.0, 0, True, settings.hmc_adapt_every, float(settings.adapt_gain),
                      float(settings.hmc_target_accept), False)  # fmt: skip
@@ -171,7 +171,7 @@ def preconditioner(problem: Problem, path, params, settings, rows: int | None = 
     r = relax(head, np.asarray(path)[:rows], params, method=settings.relax_method, gtol=float(settings.relax_gtol))
     where = "" if rows == problem.m + 1 else f" (rows 0..{rows - 1}; the rest is the unobserved tail)"
     log.info("HMC preconditioner: Gauss-Newton Hessian at the nearby minimum A0 = %.2f%s", r.action, where)
-    return gauss_newton_factor(head, r.path, r.params)
+    return mass_matrix(*gauss_newton_factor(head, r.path, r.params))
 
 
 def add_to_metric(problem: Problem, path, params, state, rows: int):
@@ -190,7 +190,7 @@ def averaged_preconditioner(state):
     the factor of the average of the Gauss-Newton Hessians at the chain's states, the sum
     emptied."""
     n = int(state.metric_count[0])
-    band, border = factor(state.metric_band / n, state.metric_border / n)
+    band, border = mass_matrix(*factor(state.metric_band / n, state.metric_border / n))
     log.info("HMC mass matrix: the Gauss-Newton Hessian averaged over %d states of the warm-up", n)
     return state._replace(band=band, border=border, metric_band=np.zeros((0, 0)), metric_border=np.zeros((0, 0)),
                           metric_count=np.zeros(1, np.int64))  # fmt: skip

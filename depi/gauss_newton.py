@@ -5,15 +5,21 @@ H = J^T diag(beta Rf_b) J + diag(measurement curvature) + ridge I, J = dg/dz, is
 in the path (time-major, the components within a row in the order of
 :func:`depi.kernels.banded.band_order`: bandwidth D + the widest residual's spread, from
 the model's ``reads``) with a dense border for the parameters; :func:`gauss_newton_factor` assembles it (the model's jitted kernel) and
-factors it (:mod:`depi.kernels.banded`), :func:`solve` applies H^-1.
+factors it (:mod:`depi.kernels.banded`), :func:`solve` applies H^-1, and
+:func:`mass_matrix` keeps a large factor's band in float32 for the gradient kernels.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from depi.kernels.banded import bordered_cholesky, columns, rows_forward, solve_lower, solve_upper
+from depi.kernels.banded import bordered_cholesky, columns, rows_backward, solve_lower, solve_upper
 from depi.problem import Problem
+
+#: A mass matrix's band factor with more entries than this (N (w + 1); 8 MB in float64,
+#: 16 MB for its two solve layouts, the L3 cache's size here) is kept in float32
+#: (:func:`mass_matrix`). Below it the solves run from the cache and float32 saves nothing.
+FLOAT32_ENTRIES = 1 << 20
 
 
 def gauss_newton_factor(problem: Problem, path, params, ridge: float = 0.0, beta: float = 1.0):
@@ -54,13 +60,29 @@ def factor(band: np.ndarray, border: np.ndarray):
     return band, border
 
 
+def mass_matrix(band: np.ndarray, border: np.ndarray):
+    """(band, border) as the gradient kernels keep their mass matrix's factor: the band
+    L_A rounded to float32 where it has more than :data:`FLOAT32_ENTRIES` entries, else
+    as it is. The triangular solves stream the band's two layouts from memory at every
+    leapfrog step once they outgrow the cache, so float32 halves that traffic: 1.42 times
+    faster per transition at D = 200, m = 320 (1.76 against 2.49 s,
+    ``benchmarks/bench_solves.py``). The solves still compute in float64. HMC stays exact:
+    the rounded L_A with the float64 border W and L_S is the factor of another symmetric
+    positive definite matrix M (L_A's diagonal stays positive), within about 1e-7 of the
+    Gauss-Newton Hessian, and every use of the factor (momenta, kinetic energy,
+    velocities, the reflections at bounds) is of that one M."""
+    if band.size > FLOAT32_ENTRIES:
+        band = band.astype(np.float32)
+    return band, border
+
+
 def solve(band: np.ndarray, border: np.ndarray, v: np.ndarray, idx: np.ndarray) -> np.ndarray:
     """H^-1 v for the factor (band, border) of H, with v and the result (new) in the
     natural order (path.ravel(), params); ``idx`` = :func:`to_band` of the problem."""
     out = np.empty(len(idx))
     out[idx] = v
     solve_lower(columns(band), border, out)
-    solve_upper(rows_forward(band), border, out)
+    solve_upper(rows_backward(band), border, out)
     return out[idx]
 
 

@@ -22,10 +22,11 @@ def linear_problem(bounds=None):
                    measurement="gaussian", bounds=bounds)  # fmt: skip
 
 
-def run_chains(problem, cfg, seeds, record):
+def run_chains(problem, cfg, seeds, record, states=None):
     """One chain per seed, its burn-in then ``record`` recorded sweeps or transitions:
-    (the chains' running moments merged, draws ``(chain, draw, values + parameters)``)."""
-    states, draws = [], []
+    (the chains' running moments merged, draws ``(chain, draw, values + parameters)``);
+    the chains' final states appended to ``states`` if given."""
+    states, draws = [] if states is None else states, []
     for seed in seeds:
         state = init_state(problem, cfg, seed)
         trace = sample(problem, cfg, state, cfg.burnin_sweeps + record)

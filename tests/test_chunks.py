@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from conftest import random_problem
 
-from depi import storage
+from depi import gauss_newton, storage
 from depi.sampler import SamplerSettings, Trace, init_state, sample
 from depi.schedule import phases
 
@@ -38,6 +38,22 @@ KERNELS = [
                          + ("-T" if k.get("hmc_trajectory") else "") + ("-metric" if k.get("hmc_metric_states") else "")
                          + ("-dual" if k.get("hmc_adaptation") == "dual-averaging" else ""))
 def test_chunked_run_is_bit_identical(tmp_path, kernel):
+    check_chunked_run(tmp_path, kernel)
+
+
+def test_chunked_run_with_a_float32_factor_is_bit_identical(tmp_path, monkeypatch):
+    """A large problem's mass matrix keeps its band factor in float32
+    (depi.gauss_newton.mass_matrix); here every factor does: the seeding's tempered
+    transitions, the first mass matrix and the one remade from warm-up states. The
+    checkpoint keeps the float32 band, and the chunked run is the whole one bit for bit."""
+    monkeypatch.setattr(gauss_newton, "FLOAT32_ENTRIES", 0)
+    kernel = dict(kernel="hmc", burnin="relax", relax_starts=2, relax_ladder=3, relax_transitions=5, hmc_warmup=450,
+                  hmc_trajectory=0.9, hmc_metric_states=20, hmc_adaptation="dual-averaging")  # fmt: skip
+    state = check_chunked_run(tmp_path, kernel)
+    assert state.kernels["hmc"].band.dtype == np.float32 and state.kernels["hmc"].border.dtype == np.float64
+
+
+def check_chunked_run(tmp_path, kernel):
     problem = random_problem("lorenz96", 8, 12, 21, measurement="lorentzian")
     cfg = SamplerSettings(adapt_every=25, thin=7, end_stride=3, trace_stride=11, hmc_adapt_every=10, **kernel)
     assert cfg.burnin_sweeps == 450
@@ -92,3 +108,4 @@ def test_chunked_run_is_bit_identical(tmp_path, kernel):
         assert np.unique(whole_trace.sample_energy).size == whole_trace.sample_energy.size
     # The kernel moves: some proposals accepted after burn-in, not all.
     assert 0.05 < np.nanmean(whole_trace.accept[whole_trace.trace_sweep >= 450]) < 0.99
+    return state

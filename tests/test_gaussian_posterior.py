@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from chains import mcse, run_chains
 
+from depi import gauss_newton
 from depi.models import get_model
 from depi.problem import Observations, Problem
 from depi.sampler import SamplerSettings
@@ -28,6 +29,9 @@ KERNELS = {
     "hmc_DA": (dict(kernel="hmc", burnin="relax", relax_starts=2, hmc_warmup=1_000, hmc_trajectory=2.4,
                     hmc_metric_states=20, hmc_adaptation="dual-averaging", thin=1), 20_000),
 }
+# The same with the mass matrix's band factor in float32, as a large problem keeps it
+# (depi.gauss_newton.mass_matrix; here forced by FLOAT32_ENTRIES = 0).
+KERNELS["hmc_DA_f32"] = KERNELS["hmc_DA"]
 
 
 # The action's weights: one number, or one per component (the paper's R_m(l), R_f(a)),
@@ -45,14 +49,21 @@ WEIGHTS = {"equal": (4.0, 4.0), "per-component": ((4.0, 1.0, 9.0, 2.5), (4.0, 16
 PATTERNS = {"even": (4, 10), "tail": (4, 6), "wide": (12, 10)}
 CASES = [(k, w, "even") for k in ("metropolis", "hmc", "mala") for w in WEIGHTS] + [("hmc", w, "tail") for w in WEIGHTS]
 CASES += [("hmc_T", "per-component", "even"), ("hmc_T", "equal", "tail"), ("hmc_T", "equal", "wide"),
-          ("hmc_DA", "equal", "even"), ("hmc_DA", "equal", "tail")]
+          ("hmc_DA", "equal", "even"), ("hmc_DA", "equal", "tail"), ("hmc_DA_f32", "equal", "wide")]
 
 
 @pytest.fixture(scope="module", params=CASES, ids="-".join)
 def run(request):
+    with pytest.MonkeyPatch.context() as patch:
+        if request.param[0].endswith("_f32"):
+            patch.setattr(gauss_newton, "FLOAT32_ENTRIES", 0)
+        return sampled(request.param)
+
+
+def sampled(param):
     m = 10
     rng = np.random.default_rng(11)
-    kernel, weights, pattern = request.param
+    kernel, weights, pattern = param
     D, last = PATTERNS[pattern]
     mask = np.zeros((m + 1, D), bool)
     mask[: last + 1 : 2, :] = True
@@ -65,7 +76,10 @@ def run(request):
     settings, record = KERNELS[kernel]
     cfg = SamplerSettings(**settings)
     seeds = np.random.SeedSequence(5).spawn(CHAINS)
-    moments, draws = run_chains(problem, cfg, seeds, record)
+    states = []
+    moments, draws = run_chains(problem, cfg, seeds, record, states)
+    if kernel.endswith("_f32"):
+        assert all(s.kernels["hmc"].band.dtype == np.float32 for s in states)
     mean, cov = naive.gaussian_posterior(problem)
     return problem, moments, draws, mean, np.sqrt(np.diag(cov)), record
 

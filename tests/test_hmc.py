@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from conftest import random_problem
 
+from depi import gauss_newton
 from depi.burnin import gauss_newton_factor
 from depi.gauss_newton import solve, to_band
 from depi.kernels import banded, hmc
@@ -47,9 +48,32 @@ def test_bordered_band_cholesky_matches_dense(N, w, K):
     v = rng.normal(size=N + K)
     lower, upper = v.copy(), v.copy()
     banded.solve_lower(banded.columns(band), border, lower)
-    banded.solve_upper(banded.rows_forward(band), border, upper)
+    banded.solve_upper(banded.rows_backward(band), border, upper)
     np.testing.assert_allclose(lower, np.linalg.solve(L, v), atol=1e-12)
     np.testing.assert_allclose(upper, np.linalg.solve(L.T, v), atol=1e-12)
+    # A float32 band (a large mass matrix, depi.gauss_newton.mass_matrix): its layouts stay
+    # float32 and the solves are those of the rounded factor, computed in float64.
+    band32 = band.astype(np.float32)
+    L32 = dense_from_factor(band32.astype(np.float64), border)
+    assert not np.array_equal(L32, L)
+    cols32, rowb32 = banded.columns(band32), banded.rows_backward(band32)
+    assert cols32.dtype == rowb32.dtype == np.float32
+    lower, upper = v.copy(), v.copy()
+    banded.solve_lower(cols32, border, lower)
+    banded.solve_upper(rowb32, border, upper)
+    np.testing.assert_allclose(lower, np.linalg.solve(L32, v), atol=1e-12)
+    np.testing.assert_allclose(upper, np.linalg.solve(L32.T, v), atol=1e-12)
+
+
+def test_a_large_mass_matrix_keeps_its_band_in_float32(monkeypatch):
+    band, border = np.ones((100, 5)), np.ones((102, 2))
+    monkeypatch.setattr(gauss_newton, "FLOAT32_ENTRIES", 500)
+    kept, kept_border = gauss_newton.mass_matrix(band, border)
+    assert kept is band and kept_border is border
+    monkeypatch.setattr(gauss_newton, "FLOAT32_ENTRIES", 499)
+    rounded, kept_border = gauss_newton.mass_matrix(band, border)
+    assert rounded.dtype == np.float32 and kept_border is border
+    np.testing.assert_array_equal(rounded, band)
 
 
 def test_not_positive_definite_is_an_error():

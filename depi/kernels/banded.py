@@ -10,8 +10,11 @@ Its factor H = L L^T is L = [[L_A, 0], [W^T, L_S]] with A = L_A L_A^T, W = L_A^{
 L_S L_S^T = C - W^T W. Storage: ``band[i, j] = L_A[i, i - j]`` for j = 0..w (lower band
 rows), ``border`` is (N + K, K): W in the first N rows, L_S in the last K. The
 triangular solves read L_A in two other layouts made from it once per factor
-(:func:`columns` for the forward solve, :func:`rows_forward` for the backward one), in
-which both are contiguous vector updates.
+(:func:`columns` for the forward solve, :func:`rows_backward` for the backward one), in
+which both are contiguous vector updates and both read their layout in memory order.
+The layouts take the band's dtype: a large mass matrix keeps its band in float32
+(:func:`depi.gauss_newton.mass_matrix`), and the solves then read float32 entries and
+compute in float64.
 Cost: factor O(N w^2), each triangular solve O(N w). Not model-specific: plain jit.
 
 The band's order of the path values (:func:`band_order`): time-major, and within a time
@@ -77,9 +80,9 @@ def band_cholesky(band):
 @jit
 def columns(band):
     """The factor's column layout, for the forward solve: ``cols[j, d] = L_A[j + d, j]``
-    (column j from its diagonal down, contiguous)."""
+    (column j from its diagonal down, contiguous), in the band's dtype."""
     N, w1 = band.shape
-    cols = np.zeros((N, w1))
+    cols = np.zeros((N, w1), band.dtype)
     for i in range(N):
         for j in range(min(w1 - 1, i) + 1):
             cols[i - j, j] = band[i, j]
@@ -87,16 +90,21 @@ def columns(band):
 
 
 @jit
-def rows_forward(band):
-    """The factor's row layout in ascending columns, for the backward solve:
-    ``rowf[i, k] = L_A[i, i - w + k]`` (``rowf[i, w]`` the diagonal; 0 left of column 0)."""
+def rows_backward(band):
+    """The factor's row layout for the backward solve, last row first and each row in
+    ascending columns: ``rowb[N - 1 - i, k] = L_A[i, i - w + k]`` (``rowb[., w]`` the
+    diagonal; 0 left of column 0), in the band's dtype. The backward solve visits the
+    rows from the last up, so it streams this layout forwards through memory (about 1.4
+    times faster than the rows in their own order once the factor is larger than the
+    cache: 7.6 against 10.4 ms at D = 200, m = 320), with the same operations in the
+    same order."""
     N, w1 = band.shape
     w = w1 - 1
-    rowf = np.zeros((N, w1))
+    rowb = np.zeros((N, w1), band.dtype)
     for i in range(N):
         for j in range(min(w, i) + 1):
-            rowf[i, w - j] = band[i, j]
-    return rowf
+            rowb[N - 1 - i, w - j] = band[i, j]
+    return rowb
 
 
 @jit
@@ -120,18 +128,18 @@ def band_solve_lower(cols, v):
 
 
 @jit
-def band_solve_upper(rowf, v):
-    """In place: v <- L_A^{-T} v, from the ascending row layout (:func:`rows_forward`):
+def band_solve_upper(rowb, v):
+    """In place: v <- L_A^{-T} v, from the backward row layout (:func:`rows_backward`):
     from the last row up, x_i is removed from the w entries before it at once
     (vectorised as :func:`band_solve_lower`)."""
-    N, w1 = rowf.shape
+    N, w1 = rowb.shape
     w = w1 - 1
     for r in range(N):
         i = N - 1 - r
-        x = v[i] / rowf[i, w]
+        x = v[i] / rowb[r, w]
         v[i] = x
         s = max(0, w - i)
-        ri = rowf[i, s:w]
+        ri = rowb[r, s:w]
         above = v[i - w + s : i]
         for k in range(w - s):
             above[k] -= ri[k] * x
@@ -196,10 +204,10 @@ def solve_lower(cols, border, v):
 
 
 @jit
-def solve_upper(rowf, border, v):
-    """In place: v <- L^{-T} v; ``rowf`` is L_A's ascending row layout
-    (:func:`rows_forward`)."""
-    N = rowf.shape[0]
+def solve_upper(rowb, border, v):
+    """In place: v <- L^{-T} v; ``rowb`` is L_A's backward row layout
+    (:func:`rows_backward`)."""
+    N = rowb.shape[0]
     K = border.shape[1]
     for k in range(K - 1, -1, -1):
         s = v[N + k]
@@ -211,4 +219,4 @@ def solve_upper(rowf, border, v):
         for k in range(K):
             s += border[i, k] * v[N + k]
         v[i] -= s
-    band_solve_upper(rowf, v[:N])
+    band_solve_upper(rowb, v[:N])

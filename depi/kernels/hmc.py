@@ -60,7 +60,7 @@ import numpy as np
 
 from depi._jit import inline
 from depi.kernels.action import gradient_into
-from depi.kernels.banded import columns, rows_forward, solve_lower, solve_upper
+from depi.kernels.banded import columns, rows_backward, solve_lower, solve_upper
 from depi.kernels.common import GAUSSIAN, Leapfrog, Schedule
 from depi.kernels.record import count_whole_move, record_energy, record_step
 from depi.kernels.tail import (
@@ -335,14 +335,14 @@ def hmc_workspace(m1, D, K, R, band, border):
     ``band`` (:mod:`depi.kernels.banded`), and the reflections at the parameters'
     bounds (:func:`reflections`)."""
     S = m1 * D + K
-    cols, rowf = columns(band), rows_forward(band)
-    U, Wm, c = reflections(cols, rowf, border)
+    cols, rowb = columns(band), rows_backward(band)
+    U, Wm, c = reflections(cols, rowb, border)
     return (np.empty((m1, D)), np.empty(K), np.empty((m1, D)), np.empty((m1 - 1, D)), np.empty(R), np.empty(K),
             np.empty((m1, D)), np.empty(K), np.empty(S), np.empty(S), np.empty(S), np.empty(S), np.empty(S),
-            np.empty(S), np.empty(2), cols, rowf, U, Wm, c)  # fmt: skip
+            np.empty(S), np.empty(2), cols, rowb, U, Wm, c)  # fmt: skip
 
 
-def reflections(cols, rowf, border):
+def reflections(cols, rowb, border):
     """What a reflection at parameter k's bound needs, for the mass matrix M = L L^T:
     ``U[k]`` = L^{-1} e_k on the K parameter rows (L is block lower triangular with the
     parameters last, so L^{-1} e_k is zero on the path), ``Wm[k]`` = M^{-1} e_k = L^{-T}
@@ -358,7 +358,7 @@ def reflections(cols, rowf, border):
         for i in range(K):
             U[k, i] = Wm[k, N + i]
             c[k] += U[k, i] * U[k, i]
-        solve_upper(rowf, border, Wm[k])
+        solve_upper(rowb, border, Wm[k])
     return U, Wm, c
 
 
@@ -449,7 +449,7 @@ def hmc_propose(state, target, leap, rng, work):
     lo, hi = target.lo, target.hi
     border = state.border
     z, zc, gz, gc, p, v, a_cur = work[8], work[9], work[10], work[11], work[12], work[13], work[14]
-    cols, rowf, U, Wm, c = work[15], work[16], work[17], work[18], work[19]
+    cols, rowb, U, Wm, c = work[15], work[16], work[17], work[18], work[19]
     n_leap = leapfrog_steps(leap.n, leap.time, state.step[0])
     eps = state.step[0] * (1.0 + leap.jitter * (2.0 * rng.random() - 1.0))
     kinetic0 = 0.0
@@ -467,7 +467,7 @@ def hmc_propose(state, target, leap, rng, work):
     for step_i in range(n_leap):
         for i in range(S):
             v[i] = p[i]
-        solve_upper(rowf, border, v)
+        solve_upper(rowb, border, v)
         if not reflect_drift(z, p, v, eps, lo, hi, N, U, Wm, c):
             inside = False
             break
