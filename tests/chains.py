@@ -39,3 +39,14 @@ def run_chains(problem, cfg, seeds, record, states=None):
 def mcse(series):
     """MCSE of the mean of each column of ``series : (chain, draw, S)`` (arviz)."""
     return az.mcse(az.convert_to_dataset(series), method="mean")["x"].values
+
+
+def mean_z(moments, draws, mean):
+    """Each value's sampled mean against the exact ``mean``, in Monte Carlo standard errors."""
+    return (moments.mean - mean) / mcse(draws)
+
+
+def rms_z(moments, draws, mean, sd):
+    """Each value's sampled RMS against the exact ``sd``, in Monte Carlo standard errors
+    (through the standard deviation's influence function ((x - mu)^2 - sd^2) / (2 sd))."""
+    return (moments.rms - sd) / mcse(((draws - mean) ** 2 - sd**2) / (2 * sd))

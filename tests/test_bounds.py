@@ -10,7 +10,7 @@ conditional, so every mean and RMS is known exactly."""
 import naive
 import numpy as np
 import pytest
-from chains import linear_problem, mcse, run_chains
+from chains import linear_problem, mean_z, rms_z, run_chains
 from scipy.stats import truncnorm
 
 from depi.sampler import SamplerSettings, init_state, sample
@@ -64,14 +64,13 @@ def test_the_draws_stay_within_the_bounds_and_lean_on_the_lower_one(cut):
 
 def test_means_match_the_exact_truncated_posterior(cut):
     _, moments, draws, exact_mean, _, _ = cut
-    z = (moments.mean - exact_mean) / mcse(draws)
+    z = mean_z(moments, draws, exact_mean)
     assert np.abs(z).max() < Z, f"worst |z| = {np.abs(z).max():.2f} at value {np.abs(z).argmax()}"
 
 
 def test_rms_matches_the_exact_truncated_posterior(cut):
     _, moments, draws, exact_mean, exact_sd, _ = cut
-    infl = ((draws - exact_mean) ** 2 - exact_sd**2) / (2 * exact_sd)
-    z = (moments.rms - exact_sd) / mcse(infl)
+    z = rms_z(moments, draws, exact_mean, exact_sd)
     assert np.abs(z).max() < Z, f"worst |z| = {np.abs(z).max():.2f} at value {np.abs(z).argmax()}"
 
 
@@ -79,7 +78,7 @@ def test_the_untruncated_posterior_would_be_detected(cut, free):
     """Power: the same comparison against the posterior without the bounds fails."""
     _, moments, draws, _, _, _ = cut
     _, mean, _ = free
-    z = (moments.mean - mean) / mcse(draws)
+    z = mean_z(moments, draws, mean)
     assert np.abs(z[-1]) > Z
 
 

@@ -4,7 +4,7 @@ agree with the solved mean and covariance within Monte Carlo error."""
 import naive
 import numpy as np
 import pytest
-from chains import mcse, run_chains
+from chains import mcse, mean_z, rms_z, run_chains
 
 from depi import gauss_newton
 from depi.models import get_model
@@ -93,15 +93,13 @@ def test_posterior_is_proper_and_recorded_everything(run):
 
 def test_means_match_exact_posterior(run):
     _, moments, draws, mean, sd, _ = run
-    z = (moments.mean - mean) / mcse(draws)
+    z = mean_z(moments, draws, mean)
     assert np.abs(z).max() < Z, f"worst |z| = {np.abs(z).max():.2f} at site {np.abs(z).argmax()}"
 
 
 def test_rms_matches_exact_posterior(run):
     _, moments, draws, mean, sd, _ = run
-    # Influence function of the standard deviation: ((x - mu)^2 - sd^2) / (2 sd).
-    infl = ((draws - mean) ** 2 - sd**2) / (2 * sd)
-    z = (moments.rms - sd) / mcse(infl)
+    z = rms_z(moments, draws, mean, sd)
     assert np.abs(z).max() < Z, f"worst |z| = {np.abs(z).max():.2f} at site {np.abs(z).argmax()}"
 
 

@@ -94,10 +94,10 @@ def rows_backward(band):
     """The factor's row layout for the backward solve, last row first and each row in
     ascending columns: ``rowb[N - 1 - i, k] = L_A[i, i - w + k]`` (``rowb[., w]`` the
     diagonal; 0 left of column 0), in the band's dtype. The backward solve visits the
-    rows from the last up, so it streams this layout forwards through memory (about 1.4
-    times faster than the rows in their own order once the factor is larger than the
-    cache: 7.6 against 10.4 ms at D = 200, m = 320), with the same operations in the
-    same order."""
+    rows from the last up, so it streams this layout forwards through memory (faster
+    than the rows in their own order once the factor is larger than the cache: 7.8
+    against 10.5 ms at D = 200, m = 320, README: Scaling), with the same operations in
+    the same order."""
     N, w1 = band.shape
     w = w1 - 1
     rowb = np.zeros((N, w1), band.dtype)
