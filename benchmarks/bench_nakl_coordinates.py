@@ -17,8 +17,8 @@ pushed forward by the fixed linear map T = dz/d(X, p) there: the momentum r ~ N(
 lives in the state coordinates' cotangent space, and a leapfrog step is r -= (h/2) T^T
 dU/dz, z += h T H^-1 r, with kinetic energy r^T H^-1 r / 2 (standard HMC with the
 mass matrix T^-T H T^-1). The step is adapted by dual averaging in the warm-up, then
-fixed; the trajectory is ``--trajectory`` / step leapfrog steps, at most
-``--max-leapfrog``.
+fixed; the trajectory is ``--trajectory`` / step leapfrog steps
+(:func:`depi.kernels.hmc.leapfrog_steps`), at most ``--max-leapfrog``.
 
     python benchmarks/bench_nakl_coordinates.py --check        # the gradient against finite differences
     python benchmarks/bench_nakl_coordinates.py [--m 5000] [--state state.npz]
@@ -39,6 +39,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numba
 import numpy as np
@@ -50,6 +51,8 @@ from depi import config  # noqa: E402
 from depi.experiment import make_problem, twin_data  # noqa: E402
 from depi.gauss_newton import gauss_newton_factor, solve, to_band  # noqa: E402
 from depi.guard import overlaid  # noqa: E402
+from depi.kernels.common import Schedule  # noqa: E402
+from depi.kernels.hmc import hmc_adapt, leapfrog_steps  # noqa: E402
 
 
 @numba.njit(cache=True)
@@ -122,7 +125,7 @@ class ModelErrorPosterior:
         return X[0].copy(), np.asarray(p, dtype=float).copy(), w * self.sw
 
     def value_and_grad(self, x0, p, eps, grad=True):
-        """(U, (dU/dx0, dU/dp, dU/deps, X)); U = inf (no gradient) outside the bounds or if the solve fails."""
+        """(U, (dU/dx0, dU/dp, dU/deps)); U = inf (no gradient) outside the bounds or if the solve fails."""
         if np.any(p <= self.lo) or np.any(p >= self.hi):
             return np.inf, None
         X, L = self.path(x0, p, eps)
@@ -133,7 +136,7 @@ class ModelErrorPosterior:
         if not grad:
             return U, None
         gx0, lam, gp = adjoint(*self.row_derivatives(X, p), self.Rm * r, self.hdt)
-        return U, (gx0, gp, eps + lam[1:] / self.sw, X)
+        return U, (gx0, gp, eps + lam[1:] / self.sw)
 
 
 class PushedForwardMetric:
@@ -182,24 +185,26 @@ class PushedForwardMetric:
 
 
 def sample(post, metric, start, warmup, record, seed, trajectory, max_leapfrog, target=0.8):
-    """HMC in z from ``start`` = (x0, p, eps): dual averaging (Stan's constants) of the step
-    in the warm-up, then fixed. Returns (draws of (x0, p) : (record, D + K), acceptances,
-    leapfrog steps per transition, the final step, seconds)."""
+    """HMC in z from ``start`` = (x0, p, eps): the engine's dual averaging of the step
+    (:func:`depi.kernels.hmc.hmc_adapt`, from 0.1) in the warm-up, then fixed at its
+    averaged step. Returns (draws of (x0, p) : (record, D + K), acceptances, leapfrog
+    steps per transition, the final step, seconds)."""
     x0, p, e = start
     U, G = post.value_and_grad(x0, p, e)
     rng = np.random.default_rng(seed)
-    step = 0.1
-    mu, hbar, logbar, count = np.log(10 * step), 0.0, 0.0, 0
+    adapt = SimpleNamespace(step=np.array([0.1]), dual=np.zeros(4))
+    sched = Schedule(0, 1.0, 0, True, 1, 1.0, target, True)
     draws, accs, nls = [], [], []
     t0 = time.time()
     for it in range(warmup + record):
+        step = float(adapt.step[0])
         rx, rp = metric.draw(rng)
         vx, vp = metric.Hinv(rx, rp)
         H0 = U + 0.5 * (np.sum(rx * vx) + rp @ vp)
         h = step * (1 + 0.2 * (2 * rng.random() - 1))
-        nl = int(min(max_leapfrog, np.ceil(trajectory / step)))
+        nl = min(max_leapfrog, leapfrog_steps(0, trajectory, step))
         zx0, zp, ze, Un, Gn = x0.copy(), p.copy(), e.copy(), U, G
-        gx, gp = metric.Tt(*Gn[:3])
+        gx, gp = metric.Tt(*Gn)
         rx, rp = rx - 0.5 * h * gx, rp - 0.5 * h * gp
         ok = True
         for leap in range(nl):
@@ -209,7 +214,7 @@ def sample(post, metric, start, warmup, record, seed, trajectory, max_leapfrog, 
             if not np.isfinite(Un) or Un - H0 > 1000:
                 ok = False
                 break
-            gx, gp = metric.Tt(*Gn[:3])
+            gx, gp = metric.Tt(*Gn)
             c = 0.5 * h if leap == nl - 1 else h
             rx, rp = rx - c * gx, rp - c * gp
         alpha = 0.0
@@ -219,20 +224,16 @@ def sample(post, metric, start, warmup, record, seed, trajectory, max_leapfrog, 
         if rng.random() < alpha:
             x0, p, e, U, G = zx0, zp, ze, Un, Gn
         if it < warmup:
-            count += 1
-            eta = 1.0 / (count + 10)
-            hbar = (1 - eta) * hbar + eta * (target - alpha)
-            log_step = mu - np.sqrt(count) / 0.05 * hbar
-            k = count**-0.75
-            logbar = k * log_step + (1 - k) * logbar
-            step = np.exp(log_step) if it < warmup - 1 else np.exp(logbar)
+            hmc_adapt(adapt, sched, it, alpha > 0.0, alpha)
+            if it == warmup - 1:
+                adapt.step[0] = np.exp(adapt.dual[2])
         draws.append(np.concatenate([x0, p]))
         accs.append(alpha)
         nls.append(nl)
         if it % 10 == 0:
-            print(f"{it} {time.time() - t0:.1f} s, step {step:.4g}, {nl} leapfrog, acceptance {np.mean(accs[-10:]):.2f}, "
+            print(f"{it} {time.time() - t0:.1f} s, step {adapt.step[0]:.4g}, {nl} leapfrog, acceptance {np.mean(accs[-10:]):.2f}, "
                   f"U {U:.1f}", flush=True)  # fmt: skip
-    return np.array(draws[warmup:]), np.array(accs[warmup:]), np.array(nls[warmup:]), step, time.time() - t0
+    return np.array(draws[warmup:]), np.array(accs[warmup:]), np.array(nls[warmup:]), float(adapt.step[0]), time.time() - t0
 
 
 def check_gradient(post, start, rng):
