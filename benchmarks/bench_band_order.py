@@ -25,6 +25,7 @@ from depi.experiment import make_problem, twin_data  # noqa: E402
 from depi.gauss_newton import gauss_newton_factor  # noqa: E402
 from depi.kernels import hmc  # noqa: E402
 from depi.kernels.common import Schedule  # noqa: E402
+from depi.sampler import SamplerSettings  # noqa: E402
 
 
 def step_time(D: int, m: int, natural: bool) -> dict:
@@ -37,9 +38,8 @@ def step_time(D: int, m: int, natural: bool) -> dict:
     t0 = time.perf_counter()
     band, border = gauss_newton_factor(problem, path, params)
     factor_s = time.perf_counter() - t0
-    empty = np.zeros((0, 0))
-    state = hmc.State(np.full(1, 0.05), np.zeros(1, np.int64), band, border, np.zeros(5), empty, empty,
-                      np.zeros(1, np.int64))  # fmt: skip
+    # The kernel's own initial state (so that a new field cannot break this), with step 0.05 and the factor.
+    state = hmc.init(problem, SamplerSettings())._replace(step=np.full(1, 0.05), band=band, border=border)
     sched = Schedule(0, 1.0, 0, False, 20, 1.0, 0.8, False)
     leap = hmc.Leapfrog(8, 0.0, 0.2)
     rng = np.random.default_rng(0)

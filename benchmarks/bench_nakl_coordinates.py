@@ -239,6 +239,13 @@ def sample(post, metric, start, warmup, record, seed, trajectory, max_leapfrog, 
 def check_gradient(post, start, rng):
     """Directional derivatives of U against central differences in x0, p and eps; returns the largest relative error."""
     U, G = post.value_and_grad(*start)
+    if G is None:
+        _, p, _ = start
+        at = [f"{n} = {v:g} (bounds {lo:g}, {hi:g})" for n, v, lo, hi in zip(post.problem.model.param_names, p, post.lo, post.hi)
+              if not lo < v < hi]  # fmt: skip
+        raise SystemExit("check: U is infinite at the start: "
+                         + ("; ".join(at) if at else "the forward solve failed")
+                         + " (a short --m can put the minimum on a bound; the default m = 5000 does not)")  # fmt: skip
     worst = 0.0
     for i, h in ((0, 1e-4), (1, 1e-4), (2, 1e-5)):
         d = rng.standard_normal(start[i].shape) * (np.abs(start[i]) * 1e-3 + 1e-4 if i < 2 else 1.0)
