@@ -1,0 +1,79 @@
+"""The benchmarks still run: the README's figures come from them, and a benchmark that no
+longer runs cannot re-measure a claim (two had broken silently: bench_jax_gradient on the
+potential's renamed parameter key, bench_band_order on the HMC state's new field).
+
+Every script must answer ``--help`` (its imports and arguments), and the quick ones run
+at a tiny size as a user would, each ending in the one JSON line it documents. The NUTS
+baseline's own check against depi's action is tests/test_nuts_baseline.py."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+BENCHMARKS = sorted((ROOT / "benchmarks").glob("bench_*.py"))
+
+
+def run(script: str, *args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.run([sys.executable, str(ROOT / "benchmarks" / script), *args], capture_output=True,
+                          text=True, timeout=timeout, env=env, cwd=ROOT)  # fmt: skip
+
+
+def last_json(proc: subprocess.CompletedProcess) -> dict:
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_there_are_benchmarks():
+    assert len(BENCHMARKS) >= 15, BENCHMARKS
+
+
+@pytest.mark.parametrize("script", [p.name for p in BENCHMARKS])
+def test_every_benchmark_answers_help(script):
+    proc = run(script, "--help", timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "usage:" in proc.stdout
+
+
+#: (script, its arguments at a tiny size, keys its last JSON line must have)
+TINY = [
+    ("bench_band_order.py", ("--cells", "20x80"), ("cells",)),
+    ("bench_diagnostics.py", ("--values", "100", "--chains", "2", "--draws", "200", "--arviz-values", "10"),
+     ("bit_identical", "speedup")),
+    ("bench_sampler.py", ("--scale", "0.001"), ("sweeps_per_s", "by_D")),
+    ("bench_relax.py", ("--starts", "1"), ("lbfgs_Rf100",)),
+    ("bench_seeding.py", ("--seeds", "1", "--starts", "2"), ("1",)),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("script, args, keys", TINY, ids=[t[0] for t in TINY])
+def test_a_tiny_run_ends_in_its_json_line(script, args, keys):
+    out = last_json(run(script, *args))
+    assert set(keys) <= set(out), (keys, sorted(out))
+
+
+def test_the_scaling_benchmark_fits_its_exponents_and_reports_the_cell():
+    out = last_json(run("bench_scaling.py", "--D", "20", "--m", "80", "--warmup", "20", "--record", "20",
+                        "--seed-max", "0", "--cell-seconds", "0"))  # fmt: skip
+    assert {"cost_exponent_m", "cost_exponent_D"} <= set(out)
+    (cell,) = out["cells"]
+    assert (cell["D"], cell["m"], cell["recorded"]) == (20, 80, 20)
+    assert cell["seconds"] > 0
+
+
+def test_the_coordinates_gradient_matches_finite_differences():
+    # m = 2000: at short windows the minimum relaxed from the truth lies on a parameter's
+    # bound, where the check refuses to start (the next test).
+    out = last_json(run("bench_nakl_coordinates.py", "--check", "--m", "2000"))
+    assert out["gradient_relative_error"] < 1e-3
+
+
+def test_the_coordinates_check_names_a_start_on_a_bound():
+    proc = run("bench_nakl_coordinates.py", "--check", "--m", "1000")
+    assert proc.returncode != 0
+    assert "U is infinite at the start" in proc.stderr and "bounds" in proc.stderr, proc.stderr[-2000:]
