@@ -66,6 +66,13 @@ def test_the_scaling_benchmark_fits_its_exponents_and_reports_the_cell():
     assert cell["seconds"] > 0
 
 
+def test_f_given_the_path_is_narrower_than_its_marginal():
+    (row,) = last_json(run("bench_gibbs_f.py", "--cells", "20x80"))["cells"]
+    # The paper's window: the Laplace sd of f is the paper's 0.09 (PAPER.md, Figure 2: f = 8.25 +- 0.09).
+    assert abs(row["sd_marginal"] - 0.09) < 0.01, row
+    assert 0 < row["ratio"] < 1 and 0 < row["ess_per_sweep"] < 1, row
+
+
 def test_the_coordinates_gradient_matches_finite_differences():
     # m = 2000: at short windows the minimum relaxed from the truth lies on a parameter's
     # bound, where the check refuses to start (the next test).

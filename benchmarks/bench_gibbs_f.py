@@ -1,0 +1,64 @@
+"""How fast f would mix if it were drawn given the path (a Gibbs split of f from the path,
+which a sampler moving the window in time blocks needs): f's sd given the whole path
+against its marginal sd, on the scaling benchmark's Lorenz96 cells.
+
+Lorenz96's F is affine in f (dF_a/df = 1), so g is affine in f (dg/df = -dt) and f given
+the path is exactly Gaussian with sd 1 / sqrt(Rf m D dt^2) (equal weights). The marginal
+sd is the Laplace one: the f-f entry of the inverse Gauss-Newton Hessian at the minimum
+relaxed from the truth (one band solve). For a Gaussian posterior, alternating exact draws
+of f given the path and of the path given f make f an AR(1) chain with lag-1
+autocorrelation rho = 1 - (sd given the path / marginal sd)^2, so (1 - rho) / (1 + rho)
+effective draws per sweep. Prints a line per cell, then one JSON line ``{"cells": [...]}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_scaling import cell_config  # noqa: E402
+
+from depi.experiment import make_problem, twin_data  # noqa: E402
+from depi.gauss_newton import gauss_newton_factor, solve, to_band  # noqa: E402
+from depi.relax import relax  # noqa: E402
+
+
+def cell(D: int, m: int) -> dict:
+    cfg = cell_config(D, m)
+    data = twin_data(cfg, m_pred=0)
+    problem = make_problem(cfg, data)
+    r = relax(problem, data.truth[: m + 1].copy(), np.asarray(data.params, dtype=float), method="gn", gtol=1e-6)  # fmt: skip
+    band, border = gauss_newton_factor(problem, r.path, r.params)
+    N = (m + 1) * D
+    e = np.zeros(N + 1)
+    e[N] = 1.0
+    marginal = float(np.sqrt(solve(band, border, e, to_band(problem))[N]))
+    t = problem.target
+    dt = 2.0 * t.hdt
+    given_path = float(1.0 / np.sqrt(t.Rf * np.sum(t.wf) * m * dt * dt))
+    rho = 1.0 - (given_path / marginal) ** 2
+    return {"D": D, "m": m, "sd_marginal": marginal, "sd_given_path": given_path, "ratio": given_path / marginal,
+            "rho": rho, "ess_per_sweep": (1.0 - rho) / (1.0 + rho)}  # fmt: skip
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--cells", default="20x80,20x320,20x1280,100x80,100x320", help="DxM,... (Lorenz96 D, window m)")  # fmt: skip
+    args = ap.parse_args(argv)
+    out = []
+    for c in args.cells.split(","):
+        row = cell(*map(int, c.split("x")))
+        print(f"D = {row['D']}, m = {row['m']}: sd of f {row['sd_marginal']:.4f} marginal, {row['sd_given_path']:.4f} "
+              f"given the path (ratio {row['ratio']:.3f}): lag-1 autocorrelation {row['rho']:.3f}, "
+              f"{row['ess_per_sweep']:.3f} effective draws per sweep", flush=True)  # fmt: skip
+        out.append(row)
+    print(json.dumps({"cells": out}))
+
+
+if __name__ == "__main__":
+    main()
