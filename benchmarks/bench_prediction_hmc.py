@@ -50,9 +50,11 @@ def main(argv=None) -> int:
     ap.add_argument("--leapfrog", type=int, default=8)
     ap.add_argument("--warmup", type=int, default=2000)
     ap.add_argument("--record", type=int, default=2000)
-    ap.add_argument("--chains", type=int, default=2)
+    ap.add_argument("--chains", type=int, default=2, help="at least 2 (R-hat)")
     ap.add_argument("--refresh", action="store_true")
     args = ap.parse_args(argv)
+    if args.chains < 2 or args.record < 4:
+        ap.error(f"R-hat needs --chains >= 2 and --record >= 4, got --chains {args.chains} --record {args.record}")
     cfg = config.load(ROOT / "config" / "prediction.yaml")
     data = twin_data(cfg, m_pred=0)
     problem = make_problem(cfg, data)

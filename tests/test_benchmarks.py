@@ -73,6 +73,11 @@ def test_f_given_the_path_is_narrower_than_its_marginal():
     assert 0 < row["ratio"] < 1 and 0 < row["ess_per_sweep"] < 1, row
 
 
+def test_a_benchmark_refuses_a_run_it_cannot_summarise():
+    proc = run("bench_prediction_hmc.py", "--chains", "1", timeout=120)
+    assert proc.returncode == 2 and "--chains >= 2" in proc.stderr and "--chains 1" in proc.stderr, proc.stderr
+
+
 def test_the_coordinates_gradient_matches_finite_differences():
     # m = 2000: at short windows the minimum relaxed from the truth lies on a parameter's
     # bound, where the check refuses to start (the next test).
