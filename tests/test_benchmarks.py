@@ -71,6 +71,8 @@ def test_f_given_the_path_is_narrower_than_its_marginal():
     # The paper's window: the Laplace sd of f is the paper's 0.09 (PAPER.md, Figure 2: f = 8.25 +- 0.09).
     assert abs(row["sd_marginal"] - 0.09) < 0.01, row
     assert 0 < row["ratio"] < 1 and 0 < row["ess_per_sweep"] < 1, row
+    for env in row["corr_envelope"].values():  # a correlation: 1 at lag 0, falling with the lag
+        assert abs(env["0"] - 1.0) < 1e-9 and env["40"] < env["5"] < env["2"] <= 1.0, env
 
 
 def test_a_benchmark_refuses_a_run_it_cannot_summarise():
