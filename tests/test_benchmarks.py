@@ -48,6 +48,7 @@ TINY = [
     ("bench_sampler.py", ("--scale", "0.001"), ("sweeps_per_s", "by_D")),
     ("bench_relax.py", ("--starts", "1"), ("lbfgs_Rf100",)),
     ("bench_seeding.py", ("--seeds", "1", "--starts", "2"), ("1",)),
+    ("bench_blocks.py", ("--cells", "20x80", "--warmup", "10", "--record", "10"), ("cells",)),
 ]  # fmt: skip
 
 

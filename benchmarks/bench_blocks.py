@@ -1,0 +1,209 @@
+"""A prototype of the sampler the scaling argument asks for (README: Scaling), to measure
+whether its effective draws per sweep hold as the window grows: the path moved in time
+blocks given their neighbours and f, and f drawn exactly given the path.
+
+On the scaling benchmark's Lorenz96 cells (``bench_scaling.cell_config``), from the
+minimum relaxed from the truth. One sweep is:
+
+- f drawn from its exact conditional given the path (g is affine in f for Lorenz96, so f
+  given the path is Gaussian: mean f - (dA0/df) / H_ff, variance 1 / H_ff with
+  H_ff = Rf m D dt^2; it stays far inside its bounds here);
+- one HMC transition of every block of rows [a, b) given rows a - 1 and b and f, the
+  blocks ``--block`` rows long, their boundaries shifted by half a block every other sweep
+  (two partitions, so that no boundary stays put). Each block's mass matrix is the
+  principal submatrix of the Gauss-Newton Hessian at the start (the Hessian of the
+  block's conditional there), dense and Cholesky-factored once; the integration time is
+  2.4 (config.yaml's ``hmc_trajectory``), ceil(2.4 / eps) leapfrog steps, with one step
+  eps for all blocks adapted to acceptance 0.8 (Robbins-Monro on log eps) during
+  ``--warmup`` sweeps and then fixed, so the recorded chain is an exact MCMC method.
+
+Each block's potential and gradient are the whole window's A0 and its gradient (the other
+rows' terms are constants): simple, but it makes a sweep cost O(m^2) here, so this measures
+effective draws per sweep, not seconds; a real kernel would evaluate the block's own terms
+(O(block) each) and its band factor. Prints the cell's bulk ESS per recorded sweep of f
+and of the worst path value (depi.ess), the acceptance and the adapted step, then one JSON
+line ``{"cells": [...]}``.
+
+``--check N``: on each cell, also N recorded transitions of depi's default kernel (the
+whole window, config.yaml's HMC, ``bench_ess.run_depi``) from the same start, and every
+value's mean and RMS of the two compared in Monte Carlo standard errors
+(``bench_ess.ess_and_mcse``; limit ``--z`` 4.5, with the power check that a 5 % wider
+spread of the block sampler would show); the exit status is 1 if they disagree.
+
+    python benchmarks/bench_blocks.py [--cells 20x80,20x320,20x1280] [--block 80]
+        [--warmup 300] [--record 1000] [--check 20000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.linalg import cho_solve_banded, cholesky_banded
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_scaling import cell_config  # noqa: E402
+
+from depi.ess import ess_bulk  # noqa: E402
+from depi.experiment import make_problem, twin_data  # noqa: E402
+from depi.gauss_newton import gauss_newton_matrix  # noqa: E402
+from depi.relax import relax  # noqa: E402
+
+TRAJECTORY = 2.4
+
+
+def block_metric(band: np.ndarray, order: np.ndarray, a: int, b: int, D: int) -> np.ndarray:
+    """The lower Cholesky factor of the Gauss-Newton Hessian's principal submatrix over
+    rows [a, b), in the natural order (row by row, components 0..D-1), in scipy's lower
+    banded form (``Lb[k, i] = L[i + k, i]``, 2D - 1 subdiagonals). ``band`` is the
+    Hessian's lower band in the band order (band[i, j] = H[i, i - j]; row n's values at
+    n D + order[c])."""
+    lo, n = a * D, (b - a) * D
+    H = np.zeros((n, n))
+    for i in range(lo, lo + n):
+        for j in range(min(band.shape[1], i - lo + 1)):
+            H[i - lo, i - j - lo] = H[i - j - lo, i - lo] = band[i, j]
+    perm = (np.arange(b - a)[:, None] * D + order[None, :]).ravel()
+    H = H[np.ix_(perm, perm)]
+    w = min(2 * D - 1, n - 1)
+    ab = np.zeros((w + 1, n))
+    for k in range(w + 1):
+        ab[k, : n - k] = np.diagonal(H, -k)
+    assert np.all(np.tril(H, -(w + 1)) == 0.0)  # the natural order's band holds the whole block
+    return cholesky_banded(ab, lower=True)
+
+
+def lower_times(Lb: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """L z for L in lower banded form."""
+    out = np.zeros_like(z)
+    n = z.size
+    for k in range(Lb.shape[0]):
+        out[k:] += Lb[k, : n - k] * z[: n - k]
+    return out
+
+
+def partitions(m1: int, L: int) -> list[list[tuple[int, int]]]:
+    """Two partitions of rows 0..m1-1 into blocks of at most L rows, the second shifted by L/2."""
+    first = [(a, min(a + L, m1)) for a in range(0, m1, L)]
+    h = L // 2
+    second = [(0, min(h, m1))] + [(a, min(a + L, m1)) for a in range(h, m1, L)]
+    return [first, [blk for blk in second if blk[0] < blk[1]]]
+
+
+def run_cell(D: int, m: int, L: int, warmup: int, record: int, seed: int = 0) -> dict:
+    cfg = cell_config(D, m)
+    data = twin_data(cfg, m_pred=0)
+    problem = make_problem(cfg, data)
+    r = relax(problem, data.truth[: m + 1].copy(), np.asarray(data.params, dtype=float), method="gn", gtol=1e-6)
+    X, f = r.path.copy(), r.params.copy()
+    t = problem.target
+    dt = 2.0 * t.hdt
+    H_ff = t.Rf * float(np.sum(t.wf)) * m * dt * dt
+    band, _ = gauss_newton_matrix(problem, X, f)
+    parts = partitions(m + 1, L)
+    factors = [{blk: block_metric(band, t.order, *blk, D) for blk in part} for part in parts]
+    rng = np.random.default_rng(seed)
+    log_eps, target, acc_sum, n_acc = math.log(0.2), 0.8, 0.0, 0
+    start = (X.copy(), f.copy())
+    draws_x, draws_f = [], []
+    t0 = time.perf_counter()
+    for sweep in range(warmup + record):
+        # f given the path: exact (A0 is quadratic in f).
+        _, _, gf = problem.gradient(X, f)
+        f = f - gf / H_ff + rng.standard_normal(f.shape) / math.sqrt(H_ff)
+        eps = math.exp(log_eps) * (1.0 + 0.1 * (2.0 * rng.random() - 1.0))
+        steps = math.ceil(TRAJECTORY / math.exp(log_eps))
+        for (a, b), Lc in factors[sweep % 2].items():
+            n_block = (b - a) * D
+            p = lower_times(Lc, rng.standard_normal(n_block))
+            U0, gX, _ = problem.gradient(X, f)
+            H0 = U0 + 0.5 * float(p @ cho_solve_banded((Lc, True), p))
+            Y = X.copy()
+            g = gX[a:b].ravel()
+            for _ in range(steps):
+                p = p - 0.5 * eps * g
+                Y[a:b] += eps * cho_solve_banded((Lc, True), p).reshape(b - a, D)
+                U1, gY, _ = problem.gradient(Y, f)
+                g = gY[a:b].ravel()
+                p = p - 0.5 * eps * g
+            H1 = U1 + 0.5 * float(p @ cho_solve_banded((Lc, True), p))
+            alpha = math.exp(min(0.0, H0 - H1)) if np.isfinite(H1) else 0.0
+            if rng.random() < alpha:
+                X = Y
+            if sweep < warmup:
+                log_eps += (alpha - target) / math.sqrt(sweep + 1.0) * 0.5
+            else:
+                acc_sum, n_acc = acc_sum + alpha, n_acc + 1
+        if sweep >= warmup:
+            draws_x.append(X.ravel().copy())
+            draws_f.append(float(f[0]))
+        if (sweep + 1) % 100 == 0:
+            print(f"  D = {D}, m = {m}: sweep {sweep + 1} of {warmup + record}, eps {math.exp(log_eps):.4f}, "
+                  f"{time.perf_counter() - t0:.0f} s", flush=True)  # fmt: skip
+    ess_x = ess_bulk(np.asarray(draws_x).T[:, None, :])
+    ess_f = float(ess_bulk(np.asarray(draws_f)[None, None, :])[0])
+    return {"D": D, "m": m, "block": L, "blocks": [len(p) for p in parts], "warmup": warmup, "record": record,
+            "eps": math.exp(log_eps), "leapfrog": math.ceil(TRAJECTORY / math.exp(log_eps)),
+            "acceptance": acc_sum / max(n_acc, 1), "ess_f": ess_f, "ess_worst": float(np.min(ess_x)),
+            "ess_median": float(np.median(ess_x)), "ess_per_sweep_f": ess_f / record,
+            "ess_per_sweep_worst": float(np.min(ess_x)) / record, "f_mean": float(np.mean(draws_f)),
+            "f_sd": float(np.std(draws_f)), "seconds": time.perf_counter() - t0,
+            "draws": (np.asarray(draws_x).reshape(record, m + 1, D), np.asarray(draws_f)[:, None]),
+            "problem": problem, "cfg": cfg, "start": start}  # fmt: skip
+
+
+def check(row: dict, transitions: int, z: float) -> dict:
+    """Means and RMS of every value against depi's default kernel from the same start."""
+    import bench_ess
+
+    from depi.sampler import SamplerSettings
+
+    cfg = row["cfg"]
+    settings = SamplerSettings(**{**vars(cfg.sampler), "kernel": "hmc", "burnin": "paper", "anneal_sweeps": 0,
+                                  "settle_sweeps": 0, "thin": 1, "trace_stride": 100})  # fmt: skip
+    ref, *_ = bench_ess.run_depi(row["problem"], settings, row["start"], transitions)
+    blk = bench_ess.ess_and_mcse(*row["draws"])
+    z_mean = (blk["mean"] - ref["mean"]) / np.hypot(blk["mcse_mean"], ref["mcse_mean"])
+    z_rms = (blk["rms"] - ref["rms"]) / np.hypot(blk["mcse_sd"], ref["mcse_sd"])
+    z_wide = (1.05 * blk["rms"] - ref["rms"]) / np.hypot(blk["mcse_sd"], ref["mcse_sd"])
+    return {"max_abs_z_mean": float(np.abs(z_mean).max()), "max_abs_z_rms": float(np.abs(z_rms).max()),
+            "max_abs_z_rms_if_5pct_wider": float(np.abs(z_wide).max()), "z_limit": z,
+            "agree": bool(np.abs(z_mean).max() < z and np.abs(z_rms).max() < z), "reference_transitions": transitions,
+            "f_reference": [float(ref["mean"][-1]), float(ref["rms"][-1])]}  # fmt: skip
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--cells", default="20x80,20x320,20x1280", help="DxM,... (Lorenz96 D, window m)")
+    ap.add_argument("--block", type=int, default=80, help="rows per block")
+    ap.add_argument("--warmup", type=int, default=300)
+    ap.add_argument("--record", type=int, default=1000)
+    ap.add_argument("--check", type=int, default=0, help="this many transitions of depi's default kernel to compare with")
+    ap.add_argument("--z", type=float, default=4.5)
+    args = ap.parse_args(argv)
+    if args.block < 2 or args.record < 4:
+        ap.error(f"need --block >= 2 and --record >= 4, got --block {args.block} --record {args.record}")
+    out, status = [], 0
+    for c in args.cells.split(","):
+        row = run_cell(*map(int, c.split("x")), args.block, args.warmup, args.record)
+        print(f"D = {row['D']}, m = {row['m']}: {row['blocks']} blocks of {row['block']} rows, eps {row['eps']:.4f} "
+              f"({row['leapfrog']} leapfrog steps), acceptance {row['acceptance']:.2f}; ESS per recorded sweep: "
+              f"f {row['ess_per_sweep_f']:.3f}, worst value {row['ess_per_sweep_worst']:.3f} (median "
+              f"{row['ess_median'] / row['record']:.3f}); f = {row['f_mean']:.3f} +- {row['f_sd']:.3f}",
+              flush=True)  # fmt: skip
+        if args.check:
+            row["check"] = check(row, args.check, args.z)
+            print(f"  against depi's default kernel: {json.dumps(row['check'])}", flush=True)
+            status = status or int(not row["check"]["agree"])
+        out.append({k: v for k, v in row.items() if k not in ("draws", "problem", "cfg", "start")})
+    print(json.dumps({"cells": out}))
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())
