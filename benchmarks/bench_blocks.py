@@ -9,8 +9,10 @@ minimum relaxed from the truth. One sweep is:
   given the path is Gaussian: mean f - (dA0/df) / H_ff, variance 1 / H_ff with
   H_ff = Rf m D dt^2; it stays far inside its bounds here);
 - one HMC transition of every block of rows [a, b) given rows a - 1 and b and f, the
-  blocks ``--block`` rows long, their boundaries shifted by half a block every other sweep
-  (two partitions, so that no boundary stays put). Each block's mass matrix is the
+  blocks ``--block`` rows long, their boundaries shifted so that no boundary stays put:
+  ``--partitions`` k offsets j L / k, one drawn at random each sweep (k = 2: the two
+  partitions alternate instead, the boundaries shifted by half a block every other sweep;
+  with that, values by the second partition's boundary came out narrower, README). Each block's mass matrix is the
   principal submatrix of the Gauss-Newton Hessian at the start (the Hessian of the
   block's conditional there), dense and Cholesky-factored once; the integration time is
   2.4 (config.yaml's ``hmc_trajectory``), ceil(2.4 / eps) leapfrog steps, with one step
@@ -31,7 +33,7 @@ value's mean and RMS of the two compared in Monte Carlo standard errors
 spread of the block sampler would show); the exit status is 1 if they disagree.
 
     python benchmarks/bench_blocks.py [--cells 20x80,20x320,20x1280] [--block 80]
-        [--warmup 300] [--record 1000] [--check 20000]
+        [--partitions 4] [--warmup 300] [--record 1000] [--check 20000]
 """
 
 from __future__ import annotations
@@ -87,15 +89,19 @@ def lower_times(Lb: np.ndarray, z: np.ndarray) -> np.ndarray:
     return out
 
 
-def partitions(m1: int, L: int) -> list[list[tuple[int, int]]]:
-    """Two partitions of rows 0..m1-1 into blocks of at most L rows, the second shifted by L/2."""
-    first = [(a, min(a + L, m1)) for a in range(0, m1, L)]
-    h = L // 2
-    second = [(0, min(h, m1))] + [(a, min(a + L, m1)) for a in range(h, m1, L)]
-    return [first, [blk for blk in second if blk[0] < blk[1]]]
+def partitions(m1: int, L: int, k: int = 2) -> list[list[tuple[int, int]]]:
+    """``k`` partitions of rows 0..m1-1 into blocks of at most L rows, the j-th shifted by
+    j L / k (k = 2: the second shifted by L/2)."""
+    out = []
+    for j in range(k):
+        h = (j * L) // k
+        part = ([(0, min(h, m1))] if h else []) + [(a, min(a + L, m1)) for a in range(h, m1, L)]
+        out.append([blk for blk in part if blk[0] < blk[1]])
+    return out
 
 
-def run_cell(D: int, m: int, L: int, warmup: int, record: int, seed: int = 0) -> dict:
+def run_cell(D: int, m: int, L: int, warmup: int, record: int, seed: int = 0, k: int = 4) -> dict:
+    """One cell; with ``k`` = 2 the partitions alternate, with more each sweep's is drawn at random."""
     cfg = cell_config(D, m)
     data = twin_data(cfg, m_pred=0)
     problem = make_problem(cfg, data)
@@ -105,7 +111,7 @@ def run_cell(D: int, m: int, L: int, warmup: int, record: int, seed: int = 0) ->
     dt = 2.0 * t.hdt
     H_ff = t.Rf * float(np.sum(t.wf)) * m * dt * dt
     band, _ = gauss_newton_matrix(problem, X, f)
-    parts = partitions(m + 1, L)
+    parts = partitions(m + 1, L, k)
     factors = [{blk: block_metric(band, t.order, *blk, D) for blk in part} for part in parts]
     rng = np.random.default_rng(seed)
     log_eps, target, acc_sum, n_acc = math.log(0.2), 0.8, 0.0, 0
@@ -118,7 +124,8 @@ def run_cell(D: int, m: int, L: int, warmup: int, record: int, seed: int = 0) ->
         f = f - gf / H_ff + rng.standard_normal(f.shape) / math.sqrt(H_ff)
         eps = math.exp(log_eps) * (1.0 + 0.1 * (2.0 * rng.random() - 1.0))
         steps = math.ceil(TRAJECTORY / math.exp(log_eps))
-        for (a, b), Lc in factors[sweep % 2].items():
+        part = sweep % 2 if k == 2 else int(rng.integers(k))
+        for (a, b), Lc in factors[part].items():
             n_block = (b - a) * D
             p = lower_times(Lc, rng.standard_normal(n_block))
             U0, gX, _ = problem.gradient(X, f)
@@ -147,7 +154,7 @@ def run_cell(D: int, m: int, L: int, warmup: int, record: int, seed: int = 0) ->
                   f"{time.perf_counter() - t0:.0f} s", flush=True)  # fmt: skip
     ess_x = ess_bulk(np.asarray(draws_x).T[:, None, :])
     ess_f = float(ess_bulk(np.asarray(draws_f)[None, None, :])[0])
-    return {"D": D, "m": m, "block": L, "blocks": [len(p) for p in parts], "warmup": warmup, "record": record,
+    return {"D": D, "m": m, "block": L, "partitions": k, "blocks": [len(p) for p in parts], "warmup": warmup, "record": record,
             "eps": math.exp(log_eps), "leapfrog": math.ceil(TRAJECTORY / math.exp(log_eps)),
             "acceptance": acc_sum / max(n_acc, 1), "ess_f": ess_f, "ess_worst": float(np.min(ess_x)),
             "ess_median": float(np.median(ess_x)), "ess_per_sweep_f": ess_f / record,
@@ -181,16 +188,19 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--cells", default="20x80,20x320,20x1280", help="DxM,... (Lorenz96 D, window m)")
     ap.add_argument("--block", type=int, default=80, help="rows per block")
+    ap.add_argument("--partitions", type=int, default=4,
+                    help="2: two partitions alternating; more: that many offsets, one drawn at random each sweep")
     ap.add_argument("--warmup", type=int, default=300)
     ap.add_argument("--record", type=int, default=1000)
     ap.add_argument("--check", type=int, default=0, help="this many transitions of depi's default kernel to compare with")
     ap.add_argument("--z", type=float, default=4.5)
     args = ap.parse_args(argv)
-    if args.block < 2 or args.record < 4:
-        ap.error(f"need --block >= 2 and --record >= 4, got --block {args.block} --record {args.record}")
+    if args.block < 2 or args.record < 4 or not 2 <= args.partitions <= args.block:
+        ap.error(f"need --block >= 2, --record >= 4 and 2 <= --partitions <= --block, got --block {args.block} "
+                 f"--record {args.record} --partitions {args.partitions}")  # fmt: skip
     out, status = [], 0
     for c in args.cells.split(","):
-        row = run_cell(*map(int, c.split("x")), args.block, args.warmup, args.record)
+        row = run_cell(*map(int, c.split("x")), args.block, args.warmup, args.record, k=args.partitions)
         print(f"D = {row['D']}, m = {row['m']}: {row['blocks']} blocks of {row['block']} rows, eps {row['eps']:.4f} "
               f"({row['leapfrog']} leapfrog steps), acceptance {row['acceptance']:.2f}; ESS per recorded sweep: "
               f"f {row['ess_per_sweep_f']:.3f}, worst value {row['ess_per_sweep_worst']:.3f} (median "

@@ -78,7 +78,26 @@ def test_f_given_the_path_is_narrower_than_its_marginal():
 
 def test_a_benchmark_refuses_a_run_it_cannot_summarise():
     proc = run("bench_prediction_hmc.py", "--chains", "1", timeout=120)
-    assert proc.returncode == 2 and "--chains >= 2" in proc.stderr and "--chains 1" in proc.stderr, proc.stderr
+    assert proc.returncode == 2 and "--chains >= 2" in proc.stderr, proc.stderr
+    assert "--chains 1" in proc.stderr, proc.stderr
+    proc = run("bench_blocks.py", "--partitions", "1", timeout=120)
+    assert proc.returncode == 2 and "--partitions 1" in proc.stderr, proc.stderr
+
+
+def test_the_block_prototypes_partitions_cover_every_row_once():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from bench_blocks import partitions
+
+    for m1, L, k in ((81, 80, 2), (81, 80, 4), (321, 80, 4), (1281, 80, 3), (5, 80, 2)):
+        parts = partitions(m1, L, k)
+        assert len(parts) == k
+        starts = set()
+        for part in parts:
+            rows = [n for a, b in part for n in range(a, b)]
+            assert rows == list(range(m1)), (m1, L, k, part)  # in order, each row once
+            assert all(b - a <= L for a, b in part)
+            starts.add(tuple(a for a, _ in part))
+        assert len(starts) == (k if m1 > L else 1)  # the partitions differ (one block: all the same)
 
 
 def test_the_coordinates_gradient_matches_finite_differences():
