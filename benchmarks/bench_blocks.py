@@ -12,9 +12,9 @@ minimum relaxed from the truth. One sweep is:
   blocks ``--block`` rows long, their boundaries shifted so that no boundary stays put:
   ``--partitions`` k offsets j L / k, one drawn at random each sweep (k = 2: the two
   partitions alternate instead, the boundaries shifted by half a block every other sweep;
-  with that, values by the second partition's boundary came out narrower, README). Each block's mass matrix is the
-  principal submatrix of the Gauss-Newton Hessian at the start (the Hessian of the
-  block's conditional there), dense and Cholesky-factored once; the integration time is
+  with that, values by the second partition's boundary came out narrower, README). Each
+  block's mass matrix is the principal submatrix of the Gauss-Newton Hessian at the start (the Hessian of the
+  block's conditional there), band-Cholesky-factored once; the integration time is
   2.4 (config.yaml's ``hmc_trajectory``), ceil(2.4 / eps) leapfrog steps, with one step
   eps for all blocks adapted to acceptance 0.8 (Robbins-Monro on log eps) during
   ``--warmup`` sweeps and then fixed, so the recorded chain is an exact MCMC method.
@@ -49,12 +49,10 @@ import numpy as np
 from scipy.linalg import cho_solve_banded, cholesky_banded
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_scaling import cell_config  # noqa: E402
+from bench_gibbs_f import f_precision_given_path, minimum_from_truth  # noqa: E402
 
 from depi.ess import ess_bulk  # noqa: E402
-from depi.experiment import make_problem, twin_data  # noqa: E402
 from depi.gauss_newton import gauss_newton_matrix  # noqa: E402
-from depi.relax import relax  # noqa: E402
 
 TRAJECTORY = 2.4
 
@@ -102,14 +100,10 @@ def partitions(m1: int, L: int, k: int = 2) -> list[list[tuple[int, int]]]:
 
 def run_cell(D: int, m: int, L: int, warmup: int, record: int, seed: int = 0, k: int = 4) -> dict:
     """One cell; with ``k`` = 2 the partitions alternate, with more each sweep's is drawn at random."""
-    cfg = cell_config(D, m)
-    data = twin_data(cfg, m_pred=0)
-    problem = make_problem(cfg, data)
-    r = relax(problem, data.truth[: m + 1].copy(), np.asarray(data.params, dtype=float), method="gn", gtol=1e-6)
+    cfg, problem, r = minimum_from_truth(D, m)
     X, f = r.path.copy(), r.params.copy()
     t = problem.target
-    dt = 2.0 * t.hdt
-    H_ff = t.Rf * float(np.sum(t.wf)) * m * dt * dt
+    H_ff = f_precision_given_path(problem)
     band, _ = gauss_newton_matrix(problem, X, f)
     parts = partitions(m + 1, L, k)
     factors = [{blk: block_metric(band, t.order, *blk, D) for blk in part} for part in parts]
@@ -122,13 +116,13 @@ def run_cell(D: int, m: int, L: int, warmup: int, record: int, seed: int = 0, k:
         # f given the path: exact (A0 is quadratic in f).
         _, _, gf = problem.gradient(X, f)
         f = f - gf / H_ff + rng.standard_normal(f.shape) / math.sqrt(H_ff)
+        U0, gX, _ = problem.gradient(X, f)  # at the new f; kept through the blocks (the proposal's if accepted)
         eps = math.exp(log_eps) * (1.0 + 0.1 * (2.0 * rng.random() - 1.0))
         steps = math.ceil(TRAJECTORY / math.exp(log_eps))
         part = sweep % 2 if k == 2 else int(rng.integers(k))
         for (a, b), Lc in factors[part].items():
             n_block = (b - a) * D
             p = lower_times(Lc, rng.standard_normal(n_block))
-            U0, gX, _ = problem.gradient(X, f)
             H0 = U0 + 0.5 * float(p @ cho_solve_banded((Lc, True), p))
             Y = X.copy()
             g = gX[a:b].ravel()
@@ -141,7 +135,7 @@ def run_cell(D: int, m: int, L: int, warmup: int, record: int, seed: int = 0, k:
             H1 = U1 + 0.5 * float(p @ cho_solve_banded((Lc, True), p))
             alpha = math.exp(min(0.0, H0 - H1)) if np.isfinite(H1) else 0.0
             if rng.random() < alpha:
-                X = Y
+                X, U0, gX = Y, U1, gY
             if sweep < warmup:
                 log_eps += (alpha - target) / math.sqrt(sweep + 1.0) * 0.5
             else:
@@ -168,12 +162,7 @@ def check(row: dict, transitions: int, z: float) -> dict:
     """Means and RMS of every value against depi's default kernel from the same start."""
     import bench_ess
 
-    from depi.sampler import SamplerSettings
-
-    cfg = row["cfg"]
-    settings = SamplerSettings(**{**vars(cfg.sampler), "kernel": "hmc", "burnin": "paper", "anneal_sweeps": 0,
-                                  "settle_sweeps": 0, "thin": 1, "trace_stride": 100})  # fmt: skip
-    ref, *_ = bench_ess.run_depi(row["problem"], settings, row["start"], transitions)
+    ref, *_ = bench_ess.run_depi(row["problem"], bench_ess.default_kernel(row["cfg"]), row["start"], transitions)
     blk = bench_ess.ess_and_mcse(*row["draws"])
     z_mean = (blk["mean"] - ref["mean"]) / np.hypot(blk["mcse_mean"], ref["mcse_mean"])
     z_rms = (blk["rms"] - ref["rms"]) / np.hypot(blk["mcse_sd"], ref["mcse_sd"])

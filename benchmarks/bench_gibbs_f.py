@@ -62,19 +62,30 @@ def correlation_envelope(problem, band, n0: int, a: int) -> dict:
     return out
 
 
-def cell(D: int, m: int) -> dict:
+def minimum_from_truth(D: int, m: int):
+    """(cfg, problem, relaxation) of a scaling cell: the minimum relaxed (damped Gauss-Newton) from the truth."""
     cfg = cell_config(D, m)
     data = twin_data(cfg, m_pred=0)
     problem = make_problem(cfg, data)
     r = relax(problem, data.truth[: m + 1].copy(), np.asarray(data.params, dtype=float), method="gn", gtol=1e-6)  # fmt: skip
+    return cfg, problem, r
+
+
+def f_precision_given_path(problem) -> float:
+    """d^2 A0 / df^2 = Rf m (sum of the weights) dt^2: f's precision given the path (g affine in f, dg/df = -dt)."""
+    t = problem.target
+    dt = 2.0 * t.hdt
+    return float(t.Rf * np.sum(t.wf) * problem.m * dt * dt)
+
+
+def cell(D: int, m: int) -> dict:
+    _, problem, r = minimum_from_truth(D, m)
     band, border = gauss_newton_factor(problem, r.path, r.params)
     N = (m + 1) * D
     e = np.zeros(N + 1)
     e[N] = 1.0
     marginal = float(np.sqrt(solve(band, border, e, to_band(problem))[N]))
-    t = problem.target
-    dt = 2.0 * t.hdt
-    given_path = float(1.0 / np.sqrt(t.Rf * np.sum(t.wf) * m * dt * dt))
+    given_path = float(1.0 / np.sqrt(f_precision_given_path(problem)))
     rho = 1.0 - (given_path / marginal) ** 2
     observed = problem.obs.mask.any(axis=0)
     envelope = {f"x{a}({'observed' if observed[a] else 'unobserved'})": correlation_envelope(problem, band, m // 2, a)
