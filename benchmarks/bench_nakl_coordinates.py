@@ -224,7 +224,7 @@ def sample(post, metric, start, warmup, record, seed, trajectory, max_leapfrog, 
         if rng.random() < alpha:
             x0, p, e, U, G = zx0, zp, ze, Un, Gn
         if it < warmup:
-            hmc_adapt(adapt, sched, it, alpha > 0.0, alpha)
+            hmc_adapt(adapt, sched, it, alpha > 0.0, alpha, np.inf)
             if it == warmup - 1:
                 adapt.step[0] = np.exp(adapt.dual[2])
         draws.append(np.concatenate([x0, p]))

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from depi.gauss_newton import factor, gauss_newton_factor, gauss_newton_matrix, mass_matrix
+from depi.gauss_newton import factor, gauss_newton_factor, gauss_newton_matrix, mass_matrix, to_band
 from depi.kernels import hmc
 from depi.kernels.common import Schedule
 from depi.kernels.tail import head_rows
@@ -161,36 +161,50 @@ def hmc_transitions(problem: Problem, beta: float, path, params, rng, step, n: i
 
 
 def preconditioner(problem: Problem, path, params, settings, rows: int | None = None):
-    """The HMC mass matrix's factor for a chain at (path, params): the Gauss-Newton
-    Hessian at the minimum of A0 nearest to the chain's state (relaxed by
-    ``relax_method``; the chain itself stays where it is); with ``rows``, of the problem
-    on the path's first rows alone (:meth:`depi.problem.Problem.head`: the head before an
+    """(band, border, centre): the HMC mass matrix's factor for a chain at (path, params),
+    the Gauss-Newton Hessian at the minimum of A0 nearest to the chain's state (relaxed by
+    ``relax_method``; the chain itself stays where it is), and that minimum in z's order
+    (:func:`flat`, the split integrator's centre); with ``rows``, of the problem on the
+    path's first rows alone (:meth:`depi.problem.Problem.head`: the head before an
     unobserved tail)."""
     rows = problem.m + 1 if rows is None else int(rows)
     head = problem.head(rows)
     r = relax(head, np.asarray(path)[:rows], params, method=settings.relax_method, gtol=float(settings.relax_gtol))
     where = "" if rows == problem.m + 1 else f" (rows 0..{rows - 1}; the rest is the unobserved tail)"
     log.info("HMC preconditioner: Gauss-Newton Hessian at the nearby minimum A0 = %.2f%s", r.action, where)
-    return mass_matrix(*gauss_newton_factor(head, r.path, r.params))
+    return (*mass_matrix(*gauss_newton_factor(head, r.path, r.params)), flat(head, r.path, r.params))
+
+
+def flat(problem: Problem, path, params) -> np.ndarray:
+    """(path, params) as the gradient kernels' flat z: time-major, the components within a
+    row in the band's order (:attr:`depi.kernels.common.Target.order`), the parameters last."""
+    z = np.empty(path.shape[0] * path.shape[1] + len(params))
+    z[to_band(problem)] = np.concatenate([np.asarray(path, dtype=float).ravel(), np.asarray(params, dtype=float)])
+    return z
 
 
 def add_to_metric(problem: Problem, path, params, state, rows: int):
     """A gradient kernel's ``state`` with the Gauss-Newton Hessian at the chain's (path,
     params) added to its warm-up sum (``hmc_metric_states``; of the first ``rows`` rows, as
     :func:`preconditioner`)."""
-    band, border = gauss_newton_matrix(problem.head(rows), np.asarray(path)[:rows], params)
+    head = problem.head(rows)
+    band, border = gauss_newton_matrix(head, np.asarray(path)[:rows], params)
+    centre = flat(head, np.asarray(path)[:rows], params)
     if state.metric_count[0] > 0:
         band += state.metric_band
         border += state.metric_border
-    return state._replace(metric_band=band, metric_border=border, metric_count=state.metric_count + 1)
+        centre += state.metric_centre
+    return state._replace(metric_band=band, metric_border=border, metric_count=state.metric_count + 1,
+                          metric_centre=centre)  # fmt: skip
 
 
 def averaged_preconditioner(state):
     """``state`` with its mass matrix made from the warm-up's sum (:func:`add_to_metric`):
-    the factor of the average of the Gauss-Newton Hessians at the chain's states, the sum
-    emptied."""
+    the factor of the average of the Gauss-Newton Hessians at the chain's states, centred
+    (the split integrator's z*) at the average of those states, the sums emptied."""
     n = int(state.metric_count[0])
     band, border = mass_matrix(*factor(state.metric_band / n, state.metric_border / n))
     log.info("HMC mass matrix: the Gauss-Newton Hessian averaged over %d states of the warm-up", n)
-    return state._replace(band=band, border=border, metric_band=np.zeros((0, 0)), metric_border=np.zeros((0, 0)),
-                          metric_count=np.zeros(1, np.int64))  # fmt: skip
+    return state._replace(band=band, border=border, centre=state.metric_centre / n, metric_band=np.zeros((0, 0)),
+                          metric_border=np.zeros((0, 0)), metric_count=np.zeros(1, np.int64),
+                          metric_centre=np.zeros(0))  # fmt: skip

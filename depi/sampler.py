@@ -214,8 +214,8 @@ def sample(
         kernel = KERNELS[phase.kernel]
         if kernel.PRECONDITIONED and state.kernels[phase.kernel].band.size == 0:
             rows = kernel.preconditioned_rows(problem.target)
-            band, border = preconditioner(problem, path, params, settings, rows=rows)
-            state.kernels[phase.kernel] = state.kernels[phase.kernel]._replace(band=band, border=border)
+            band, border, centre = preconditioner(problem, path, params, settings, rows=rows)
+            state.kernels[phase.kernel] = state.kernels[phase.kernel]._replace(band=band, border=border, centre=centre)
         sched = kernel.schedule(settings, phase)
         while done < end:
             n = min(block, end - done)

@@ -32,6 +32,7 @@ from depi.problem import is_number
 RELAX_METHODS = ("lbfgs", "gn")  # depi.relax.relax's methods that take a beta
 BURNINS = ("paper", "relax")
 HMC_ADAPTATIONS = ("dual-averaging", "windows")  # the gradient kernels' warm-up step adaptation
+HMC_INTEGRATORS = ("leapfrog", "split")  # kernel hmc's integrator
 #: Runtime estimate of one beta step of a seeding relaxation per path value (about 0.2 s
 #: at 1,620 values, a generous budget: ``benchmarks/bench_seeding.py`` measures less).
 RELAX_SECONDS_PER_SITE_STEP = 0.2 / 1620
@@ -129,6 +130,14 @@ class SamplerSettings:
         ``windows``: every ``hmc_adapt_every`` transitions, the step times exp(``adapt_gain``
         (rate - target)), and the recording takes the last window's step. The seeding's
         tempered transitions use ``windows``.
+    hmc_integrator : {"leapfrog", "split"}
+        Kernel hmc's integrator (:func:`depi.kernels.hmc.hmc_propose`). ``leapfrog``: the
+        leapfrog in the mass matrix's metric. ``split``: the Gaussian-split integrator
+        (:func:`depi.kernels.hmc.split_propose`), which solves the flow of the Gaussian
+        the mass matrix and its centre describe exactly and steps only through the rest
+        of A0; its step adapts to at most ``hmc_trajectory`` (which must be > 0), and a
+        trajectory leaving a parameter's bounds is rejected, not reflected. MALA and the
+        seeding's tempered transitions use the leapfrog.
     """
 
     beta0: float = 0.01
@@ -157,6 +166,7 @@ class SamplerSettings:
     hmc_trajectory: float = 0.0
     hmc_metric_states: int = 0
     hmc_adaptation: str = "windows"
+    hmc_integrator: str = "leapfrog"
 
     def __post_init__(self):
         if not isinstance(self.kernel, str) or self.kernel not in KERNELS:
@@ -169,6 +179,8 @@ class SamplerSettings:
         check_int("hmc_metric_states", self.hmc_metric_states, 0)
         if not isinstance(self.hmc_adaptation, str) or self.hmc_adaptation not in HMC_ADAPTATIONS:
             raise ValueError(f"hmc_adaptation: must be one of {list(HMC_ADAPTATIONS)}, got {self.hmc_adaptation!r}")
+        if not isinstance(self.hmc_integrator, str) or self.hmc_integrator not in HMC_INTEGRATORS:
+            raise ValueError(f"hmc_integrator: must be one of {list(HMC_INTEGRATORS)}, got {self.hmc_integrator!r}")
         check_int("relax_transitions", self.relax_transitions, 0)
         if not isinstance(self.relax_method, str) or self.relax_method not in RELAX_METHODS:
             raise ValueError(f"relax_method: must be one of {list(RELAX_METHODS)}, got {self.relax_method!r}")
@@ -178,6 +190,9 @@ class SamplerSettings:
             raise ValueError(f"hmc_jitter: must be in [0, 1), got {self.hmc_jitter!r}")
         if not (is_number(self.hmc_trajectory) and np.isfinite(self.hmc_trajectory) and self.hmc_trajectory >= 0.0):
             raise ValueError(f"hmc_trajectory: must be a number >= 0, got {self.hmc_trajectory!r}")
+        if self.hmc_integrator == "split" and self.hmc_trajectory <= 0.0:
+            raise ValueError(f"hmc_integrator: split needs an integration time, hmc_trajectory > 0; got hmc_trajectory "
+                             f"{self.hmc_trajectory!r}")  # fmt: skip
         if not (is_number(self.beta0) and 0.0 < self.beta0 <= 1.0):
             raise ValueError(f"beta0: must be in (0, 1], got {self.beta0!r}")
         for name in ("anneal_sweeps", "settle_sweeps"):

@@ -91,6 +91,8 @@ LAYOUT_CHANGES = {
        "(kernel/<name>/metric_band, metric_border, metric_count; hmc_metric_states)",
     8: "a gradient kernel's checkpoint state holds its dual averaging of the step (kernel/<name>/dual; "
        "hmc_adaptation)",
+    9: "a gradient kernel's checkpoint state holds the split integrator's centre (kernel/<name>/centre, "
+       "metric_centre; hmc_integrator)",
 }
 LAYOUT_VERSION = max(LAYOUT_CHANGES)
 

@@ -31,12 +31,16 @@ KERNELS = [
          hmc_trajectory=0.9, hmc_metric_states=20, hmc_adaptation="dual-averaging"),
     dict(kernel="mala", burnin="paper", anneal_sweeps=200, settle_sweeps=100, hmc_warmup=150,
          hmc_adaptation="dual-averaging"),
+    # the Gaussian-split integrator, its centre remade with the mass matrix (at 225)
+    dict(kernel="hmc", burnin="relax", relax_starts=2, relax_ladder=3, relax_transitions=5, hmc_warmup=450,
+         hmc_trajectory=0.9, hmc_metric_states=20, hmc_adaptation="dual-averaging", hmc_integrator="split"),
 ]
 
 
 @pytest.mark.parametrize("kernel", KERNELS, ids=lambda k: f"{k['kernel']}-{k['burnin']}-{k.get('relax_transitions')}"
                          + ("-T" if k.get("hmc_trajectory") else "") + ("-metric" if k.get("hmc_metric_states") else "")
-                         + ("-dual" if k.get("hmc_adaptation") == "dual-averaging" else ""))
+                         + ("-dual" if k.get("hmc_adaptation") == "dual-averaging" else "")
+                         + ("-split" if k.get("hmc_integrator") == "split" else ""))
 def test_chunked_run_is_bit_identical(tmp_path, kernel):
     check_chunked_run(tmp_path, kernel)
 

@@ -29,6 +29,15 @@ KERNELS = {
     "hmc_DA": (dict(kernel="hmc", burnin="relax", relax_starts=2, hmc_warmup=1_000, hmc_trajectory=2.4,
                     hmc_metric_states=20, hmc_adaptation="dual-averaging", thin=1), 20_000),
 }
+# The Gaussian-split integrator (hmc_integrator: split): centred at the seeded minimum, the
+# posterior's mode, it is exact here and the step stops at the integration time; with the
+# mass matrix remade from warm-up states its centre is their mean, off the mode, so the
+# steps through the rest of A0 (a linear term here) carry the trajectory's error.
+KERNELS["hmc_split"] = (dict(kernel="hmc", burnin="relax", relax_starts=2, hmc_warmup=1_000, hmc_trajectory=2.4,
+                             hmc_adaptation="dual-averaging", hmc_integrator="split", thin=1), 20_000)
+KERNELS["hmc_split_metric"] = (dict(kernel="hmc", burnin="relax", relax_starts=2, hmc_warmup=1_000, hmc_trajectory=2.4,
+                                    hmc_metric_states=20, hmc_adaptation="dual-averaging", hmc_integrator="split",
+                                    thin=1), 20_000)
 # The same with the mass matrix's band factor in float32, as a large problem keeps it
 # (depi.gauss_newton.mass_matrix; here forced by FLOAT32_ENTRIES = 0).
 KERNELS["hmc_DA_f32"] = KERNELS["hmc_DA"]
@@ -49,7 +58,9 @@ WEIGHTS = {"equal": (4.0, 4.0), "per-component": ((4.0, 1.0, 9.0, 2.5), (4.0, 16
 PATTERNS = {"even": (4, 10), "tail": (4, 6), "wide": (12, 10)}
 CASES = [(k, w, "even") for k in ("metropolis", "hmc", "mala") for w in WEIGHTS] + [("hmc", w, "tail") for w in WEIGHTS]
 CASES += [("hmc_T", "per-component", "even"), ("hmc_T", "equal", "tail"), ("hmc_T", "equal", "wide"),
-          ("hmc_DA", "equal", "even"), ("hmc_DA", "equal", "tail"), ("hmc_DA_f32", "equal", "wide")]
+          ("hmc_DA", "equal", "even"), ("hmc_DA", "equal", "tail"), ("hmc_DA_f32", "equal", "wide"),
+          ("hmc_split", "per-component", "even"), ("hmc_split", "equal", "tail"),
+          ("hmc_split_metric", "per-component", "even"), ("hmc_split_metric", "equal", "wide")]
 
 
 @pytest.fixture(scope="module", params=CASES, ids="-".join)

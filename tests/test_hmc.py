@@ -265,7 +265,7 @@ def test_dual_averaging_is_stans_rule():
 
     steps, averaged = stan(0.3, alphas)
     for t, a in enumerate(alphas):
-        k.hmc_adapt(state, dual, t, a > 0.5, a)
+        k.hmc_adapt(state, dual, t, a > 0.5, a, np.inf)
         assert state.step[0] == pytest.approx(steps[t], rel=1e-12), t
     assert state.dual[0] == 300 and state.accepted[0] == 0
     assert steps.min() < 0.5 * averaged < 2 * averaged < steps.max()  # the iterates swing about the average
@@ -274,17 +274,17 @@ def test_dual_averaging_is_stans_rule():
     assert restarted.step[0] == pytest.approx(averaged, rel=1e-12) and not restarted.dual.any()
     steps2, _ = stan(averaged, alphas[:20])
     for t, a in enumerate(alphas[:20]):
-        k.hmc_adapt(restarted, dual, t, a > 0.5, a)
+        k.hmc_adapt(restarted, dual, t, a > 0.5, a, np.inf)
     assert restarted.step[0] == pytest.approx(steps2[-1], rel=1e-12)
     # Not adapting: nothing moves. The windowed rule: eps0 moves only every adapt_every.
     frozen = hmc.init(problem, SamplerSettings(kernel="hmc", hmc_step=0.3))
-    k.hmc_adapt(frozen, dual._replace(adapt=False), 0, True, 1.0)
+    k.hmc_adapt(frozen, dual._replace(adapt=False), 0, True, 1.0, np.inf)
     assert frozen.step[0] == 0.3 and not frozen.dual.any()
     windows = dual._replace(dual_averaging=False)
     for t in range(19):
-        k.hmc_adapt(frozen, windows, t, True, 1.0)
+        k.hmc_adapt(frozen, windows, t, True, 1.0, np.inf)
     assert frozen.step[0] == 0.3 and frozen.accepted[0] == 19 and not frozen.dual.any()
-    k.hmc_adapt(frozen, windows, 19, True, 1.0)
+    k.hmc_adapt(frozen, windows, 19, True, 1.0, np.inf)
     assert frozen.step[0] == pytest.approx(0.3 * np.exp(1.0 * (1.0 - 0.8))) and frozen.accepted[0] == 0
     assert hmc.end_adaptation(frozen).step[0] == frozen.step[0]  # nothing to average
 

@@ -220,3 +220,29 @@ def solve_upper(rowb, border, v):
             s += border[i, k] * v[N + k]
         v[i] -= s
     band_solve_upper(rowb, v[:N])
+
+
+@jit
+def times_upper(cols, border, x, out):
+    """out <- L^T x for the bordered factor L (``cols``: L_A's column layout,
+    :func:`columns`): L^T = [[L_A^T, W], [0, L_S^T]], so the path's part is L_A^T x_path +
+    W x_params, each entry one contiguous dot product down L_A's column, and the
+    parameters' part L_S^T x_params. ``x`` and ``out`` must not share memory."""
+    N, w1 = cols.shape
+    K = border.shape[1]
+    for j in range(N):
+        e = min(w1 - 1, N - 1 - j)
+        cj = cols[j, : e + 1]
+        xj = x[j : j + e + 1]
+        s = 0.0
+        for d in range(e + 1):
+            s += cj[d] * xj[d]
+        wj = border[j, :K]
+        for k in range(K):
+            s += wj[k] * x[N + k]
+        out[j] = s
+    for k in range(K):
+        s = 0.0
+        for i in range(k, K):
+            s += border[N + i, k] * x[N + i]
+        out[N + k] = s

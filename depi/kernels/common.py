@@ -55,11 +55,15 @@ class Target(NamedTuple):
 class Leapfrog(NamedTuple):
     """A gradient kernel's trajectory settings: ``n`` leapfrog steps, or with ``time`` > 0
     ceil(time / eps0) of them (:func:`depi.kernels.hmc.leapfrog_steps`); each transition's
-    step drawn in eps0 (1 +- ``jitter``)."""
+    step drawn in eps0 (1 +- ``jitter``). With ``split`` the steps are the split
+    integrator's (``hmc_integrator: split``, :func:`depi.kernels.hmc.hmc_propose`), and
+    eps0 adapts to at most ``max_step``."""
 
     n: int
     time: float
     jitter: float
+    split: bool = False
+    max_step: float = float("inf")
 
 
 class Schedule(NamedTuple):

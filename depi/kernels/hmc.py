@@ -60,7 +60,7 @@ import numpy as np
 
 from depi._jit import inline
 from depi.kernels.action import gradient_into
-from depi.kernels.banded import columns, rows_backward, solve_lower, solve_upper
+from depi.kernels.banded import columns, rows_backward, solve_lower, solve_upper, times_upper
 from depi.kernels.common import GAUSSIAN, Leapfrog, Schedule
 from depi.kernels.record import count_whole_move, record_energy, record_step
 from depi.kernels.tail import (
@@ -75,7 +75,7 @@ from depi.kernels.tail import (
 
 NAME = "hmc"
 TEMPLATES = ("gauss_newton", "energy_gradient", "hmc_workspace", "reflections", "reflect_drift", "hmc_start",
-             "leapfrog_steps", "hmc_propose", "hmc_metropolis", "hmc_metropolis_split", "hmc_alpha", "hmc_diverging",
+             "leapfrog_steps", "split_propose", "hmc_propose", "hmc_metropolis", "hmc_metropolis_split", "hmc_alpha", "hmc_diverging",
              "hmc_commit", "hmc_transition", "hmc_adapt", "hmc_energy", "hmc_run", "hmc_tail_run", "hmc_advance", "hmc_find_step")  # fmt: skip
 PRECONDITIONED = True
 #: Runtime estimate (workflow/rules/common.smk): ns per path value and leapfrog step,
@@ -112,12 +112,17 @@ class State(NamedTuple):
     # Dual averaging of log eps0 (hmc_adaptation: dual-averaging; :func:`hmc_adapt`): its
     # transitions t since the last restart, H-bar, the averaged log step x-bar, and mu.
     dual: np.ndarray
+    # The split integrator's centre z* (``hmc_integrator: split``, :func:`hmc_propose`): the
+    # point the mass matrix was made at, in z's order (empty until its phase starts), and
+    # the warm-up's running sum of the states whose Hessians it averages (``hmc_metric_states``).
+    centre: np.ndarray
+    metric_centre: np.ndarray
 
 
 DIMS = {"step": ("scalar",), "accepted": ("scalar",), "band": ("site", "band"),
         "border": ("site_or_parameter", "parameter"), "energy": ("energy_sum",), "metric_band": ("site", "band"),
         "metric_border": ("site_or_parameter", "parameter"), "metric_count": ("scalar",),
-        "dual": ("dual_averaging",)}  # fmt: skip
+        "dual": ("dual_averaging",), "centre": ("site_or_parameter",), "metric_centre": ("site_or_parameter",)}  # fmt: skip
 
 #: Dual averaging's constants, Stan's defaults (Hoffman & Gelman 2014, section 3.2): the
 #: shrinkage gamma, the iteration offset t0 and the averaging's decay kappa.
@@ -127,7 +132,8 @@ DUAL_GAMMA, DUAL_T0, DUAL_KAPPA = 0.05, 10.0, 0.75
 def init(problem, settings) -> State:
     """eps0 = ``hmc_step``; the mass matrix is built when the kernel's phase starts."""
     return State(np.full(1, float(settings.hmc_step)), np.zeros(1, np.int64), np.zeros((0, 0)), np.zeros((0, 0)),
-                 np.zeros(5), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(1, np.int64), np.zeros(4))  # fmt: skip
+                 np.zeros(5), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(1, np.int64), np.zeros(4), np.zeros(0),
+                 np.zeros(0))  # fmt: skip
 
 
 def find_step(problem, settings, path, params, state: State, rng, rows: int) -> None:
@@ -138,8 +144,8 @@ def find_step(problem, settings, path, params, state: State, rng, rows: int) -> 
     if settings.hmc_adaptation != "dual-averaging":
         return
     target = problem.target if rows == problem.m + 1 else head_target(problem.target, rows)
-    problem.model.kernels.hmc_find_step(np.ascontiguousarray(path[:rows]), params, state, target,
-                                        leapfrog(settings, 1)._replace(jitter=0.0), rng)  # fmt: skip
+    one = leapfrog(settings)._replace(n=1, time=0.0, jitter=0.0)  # the recorded kernel's integrator, one step
+    problem.model.kernels.hmc_find_step(np.ascontiguousarray(path[:rows]), params, state, target, one, rng)
 
 
 def restart_adaptation(state: State) -> State:
@@ -165,8 +171,11 @@ def tuning(settings, state: State) -> dict:
 
 def describe(settings) -> str:
     """This kernel and its settings in a sentence (the report's front page, :mod:`depi.frontpage`)."""
+    integrator = ("; the Gaussian-split integrator (the Gaussian of the mass matrix about the point it was made at "
+                  "solved exactly, the steps through the rest of A0; a trajectory leaving a parameter's bounds "
+                  "rejected), the step at most the integration time" if settings.hmc_integrator == "split" else "")
     return ("Hamiltonian Monte Carlo, " + gradient_settings(settings, settings.hmc_leapfrog, settings.hmc_trajectory)
-            + "; where the window runs past the last observation, the mass matrix covers the rows up to it and the "
+            + integrator + "; where the window runs past the last observation, the mass matrix covers the rows up to it and the "
             "rows after it are sampled in their model-error coordinates (each transition: HMC on the rest with the "
             "tail's residuals fixed, then the residuals drawn afresh, both exact)")  # fmt: skip
 
@@ -210,10 +219,14 @@ def schedule(settings, phase) -> Schedule:
 
 def leapfrog(settings, n: int | None = None) -> Leapfrog:
     """The recorded phases' trajectory settings (``hmc_leapfrog``, ``hmc_trajectory``,
-    ``hmc_jitter``); with ``n``: n fixed steps (MALA's 1, the seeding's ``hmc_leapfrog``)."""
+    ``hmc_jitter``, and for kernel hmc ``hmc_integrator``: with ``split`` the step adapts to
+    at most the integration time); with ``n``: n fixed leapfrog steps (MALA's 1, the
+    seeding's ``hmc_leapfrog``)."""
     if n is not None:
         return Leapfrog(int(n), 0.0, float(settings.hmc_jitter))
-    return Leapfrog(int(settings.hmc_leapfrog), float(settings.hmc_trajectory), float(settings.hmc_jitter))
+    split = settings.kernel == NAME and settings.hmc_integrator == "split"
+    return Leapfrog(int(settings.hmc_leapfrog), float(settings.hmc_trajectory), float(settings.hmc_jitter), split,
+                    float(settings.hmc_trajectory) if split else float("inf"))  # fmt: skip
 
 
 def preconditioned_rows(target) -> int:
@@ -332,14 +345,14 @@ def hmc_workspace(m1, D, K, R, band, border):
     """Scratch arrays of a gradient kernel: (path, params, Fc, g, dx, dp, gpath, gparams,
     z, zc, gz, gc, p, v), a (2,) array: the current A0, and the energy H at the end of
     the last transition; then the mass matrix factor's two solve layouts made from
-    ``band`` (:mod:`depi.kernels.banded`), and the reflections at the parameters'
-    bounds (:func:`reflections`)."""
+    ``band`` (:mod:`depi.kernels.banded`), the reflections at the parameters'
+    bounds (:func:`reflections`), and the split integrator's whitened position w."""
     S = m1 * D + K
     cols, rowb = columns(band), rows_backward(band)
     U, Wm, c = reflections(cols, rowb, border)
     return (np.empty((m1, D)), np.empty(K), np.empty((m1, D)), np.empty((m1 - 1, D)), np.empty(R), np.empty(K),
             np.empty((m1, D)), np.empty(K), np.empty(S), np.empty(S), np.empty(S), np.empty(S), np.empty(S),
-            np.empty(S), np.empty(2), cols, rowb, U, Wm, c)  # fmt: skip
+            np.empty(S), np.empty(2), cols, rowb, U, Wm, c, np.empty(S))  # fmt: skip
 
 
 def reflections(cols, rowb, border):
@@ -456,6 +469,8 @@ def hmc_propose(state, target, leap, rng, work):
     for i in range(S):
         p[i] = rng.standard_normal()
         kinetic0 += p[i] * p[i]
+    if leap.split:
+        return split_propose(state, target, n_leap, eps, kinetic0, work)
     for i in range(S):
         z[i] = zc[i]
         v[i] = gc[i]
@@ -483,6 +498,66 @@ def hmc_propose(state, target, leap, rng, work):
         for i in range(S):
             kinetic1 += p[i] * p[i]
     return inside, a_new, kinetic0, kinetic1
+
+
+@inline
+def split_propose(state, target, n_leap, eps, kinetic0, work):
+    """:func:`hmc_propose`'s trajectory with ``hmc_integrator: split``: the Gaussian-split
+    integrator (Shahbaba, Lan, Johnson & Neal 2014, "Split Hamiltonian Monte Carlo").
+
+    In the whitened coordinates w = L^T (z - z*) about the centre z* (``state.centre``,
+    the point the mass matrix M = L L^T was made at), A0 = Q + R with Q = |w|^2 / 2, the
+    Gaussian that M and z* describe, and R = A0 - Q the rest. Each step is a half kick by
+    R (p -= eps/2 (L^{-1} dA0/dz - w)), the flow of |p|^2/2 + Q solved exactly (a
+    rotation of (w, p) by the angle eps), and another half kick. The Hamiltonian is the
+    leapfrog's, A0 + |p|^2 / 2, and each part is volume-preserving and reversible, so the
+    Metropolis test makes it exact; the integrator errs only through R, so where the
+    posterior is near the Gaussian the step can be far larger than the leapfrog's, whose
+    error comes from the whole A0 and grows with the number of values. The same two
+    triangular solves per step, and one product by L^T per transition (w at its start,
+    recomputed from z each transition, so a run split into calls is the same chain). A
+    trajectory that takes a parameter outside its bounds is rejected there (zero prior
+    density; no reflection)."""
+    N = work[0].shape[0] * work[0].shape[1]
+    K = work[1].shape[0]
+    S = N + K
+    lo, hi = target.lo, target.hi
+    border, cen = state.border, state.centre
+    z, zc, gz, gc, p, v, a_cur = work[8], work[9], work[10], work[11], work[12], work[13], work[14]
+    cols, rowb, wv = work[15], work[16], work[20]
+    for i in range(S):
+        z[i] = zc[i] - cen[i]
+    times_upper(cols, border, z, wv)
+    for i in range(S):
+        v[i] = gc[i]
+    solve_lower(cols, border, v)
+    for i in range(S):
+        p[i] -= 0.5 * eps * (v[i] - wv[i])
+    c, sn = np.cos(eps), np.sin(eps)
+    a_new = a_cur[0]
+    for step_i in range(n_leap):
+        for i in range(S):
+            wi, pi = wv[i], p[i]
+            wv[i] = c * wi + sn * pi
+            p[i] = c * pi - sn * wi
+            v[i] = wv[i]
+        solve_upper(rowb, border, v)
+        for i in range(S):
+            z[i] = cen[i] + v[i]
+        for k in range(K):
+            if not lo[k] <= z[N + k] <= hi[k]:
+                return False, a_new, kinetic0, 0.0
+        a_new = energy_gradient(z, work, target, gz)
+        for i in range(S):
+            v[i] = gz[i]
+        solve_lower(cols, border, v)
+        h = eps if step_i < n_leap - 1 else 0.5 * eps
+        for i in range(S):
+            p[i] -= h * (v[i] - wv[i])
+    kinetic1 = 0.0
+    for i in range(S):
+        kinetic1 += p[i] * p[i]
+    return True, a_new, kinetic0, kinetic1
 
 
 def hmc_metropolis(inside, dH, rng):
@@ -553,7 +628,7 @@ def hmc_alpha(inside, dH):
 
 
 @inline
-def hmc_adapt(state, sched, s, accepted, alpha):
+def hmc_adapt(state, sched, s, accepted, alpha, max_step):
     """In a phase that adapts, after transition s (accepted or not; ``alpha``, its
     acceptance probability min(1, exp(-dH)), 0 outside the bounds or diverged):
 
@@ -564,7 +639,12 @@ def hmc_adapt(state, sched, s, accepted, alpha):
       log eps0 = mu - sqrt(t) H-bar_t / gamma, x-bar_t = t^-kappa log eps0 + (1 -
       t^-kappa) x-bar; :func:`end_adaptation` then fixes eps0 = exp(x-bar);
     - otherwise count the acceptance and adapt eps0 every ``adapt_every`` (log-step gain
-      ``adapt_gain``, the seeding's rule)."""
+      ``adapt_gain``, the seeding's rule).
+
+    Either way eps0 stays at most ``max_step`` (the split integrator's integration time,
+    :class:`~depi.kernels.common.Leapfrog`; infinite otherwise): near a Gaussian
+    posterior its acceptance stays high at any step, and the adaptation would grow it
+    without bound."""
     if sched.adapt and sched.dual_averaging:
         d = state.dual
         if d[0] == 0.0:
@@ -573,7 +653,7 @@ def hmc_adapt(state, sched, s, accepted, alpha):
         t = d[0]
         eta = 1.0 / (t + DUAL_T0)
         d[1] = (1.0 - eta) * d[1] + eta * (sched.target_accept - alpha)
-        x = d[3] - np.sqrt(t) / DUAL_GAMMA * d[1]
+        x = min(d[3] - np.sqrt(t) / DUAL_GAMMA * d[1], np.log(max_step))
         w = t**-DUAL_KAPPA
         d[2] = w * x + (1.0 - w) * d[2]
         state.step[0] = np.exp(x)
@@ -581,7 +661,7 @@ def hmc_adapt(state, sched, s, accepted, alpha):
         state.accepted[0] += 1 if accepted else 0
         if (s + 1) % sched.adapt_every == 0:
             rate = state.accepted[0] / sched.adapt_every
-            state.step[0] *= np.exp(sched.adapt_gain * (rate - sched.target_accept))
+            state.step[0] = min(state.step[0] * np.exp(sched.adapt_gain * (rate - sched.target_accept)), max_step)
             state.accepted[0] = 0
 
 
@@ -610,7 +690,7 @@ def hmc_run(path, params, state, target, sched, leap, rng, s0, n_iter, rec):
     for s in range(s0, s0 + n_iter):
         accepted, diverging, alpha = hmc_transition(path, params, state, target, leap, rng, work)
         count_whole_move(rec.acc_window, accepted)
-        hmc_adapt(state, sched, s, accepted, alpha)
+        hmc_adapt(state, sched, s, accepted, alpha, leap.max_step)
         hmc_energy(state, rec, s, work[14][1])
         record_energy(rec, s, work[14][1], diverging)
         record_step(rec, s, 1.0, path, params, target, work[2], work[3], False)
@@ -684,7 +764,7 @@ def hmc_tail_run(path, params, state, target, head, sched, leap, rng, s0, n_iter
         if refreshed:
             tail_residuals(path, params, target, n0, w)
         count_whole_move(rec.acc_window, accepted)
-        hmc_adapt(state, sched, s, integrated, hmc_alpha(inside, dH_int))
+        hmc_adapt(state, sched, s, integrated, hmc_alpha(inside, dH_int), leap.max_step)
         hmc_energy(state, rec, s, h_end)
         record_energy(rec, s, h_end, diverging)
         record_step(rec, s, 1.0, path, params, target, Fc, g, False)
@@ -697,7 +777,7 @@ def hmc_advance(path, params, state, target, sched, leap, rng, n_iter):
     hmc_start(path, params, target, work)
     for s in range(n_iter):
         accepted, _, alpha = hmc_transition(path, params, state, target, leap, rng, work)
-        hmc_adapt(state, sched, s, accepted, alpha)
+        hmc_adapt(state, sched, s, accepted, alpha, leap.max_step)
 
 
 def hmc_find_step(path, params, state, target, one, rng):
@@ -720,3 +800,6 @@ def hmc_find_step(path, params, state, target, one, rng):
         elif (direction == 1) != above:
             return
         state.step[0] *= 2.0 if direction == 1 else 0.5
+        if state.step[0] >= one.max_step:  # the split integrator's largest step
+            state.step[0] = one.max_step
+            return

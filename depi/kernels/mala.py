@@ -76,7 +76,7 @@ def mala_run(path, params, state, target, sched, leap, rng, s0, n_iter, rec):
     for s in range(s0, s0 + n_iter):
         accepted, diverging, alpha = hmc_transition(path, params, state, target, leap, rng, work)
         count_whole_move(rec.acc_window, accepted)
-        hmc_adapt(state, sched, s, accepted, alpha)
+        hmc_adapt(state, sched, s, accepted, alpha, leap.max_step)
         hmc_energy(state, rec, s, work[14][1])
         record_energy(rec, s, work[14][1], diverging)
         record_step(rec, s, 1.0, path, params, target, work[2], work[3], False)

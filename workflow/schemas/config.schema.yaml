@@ -211,6 +211,10 @@ properties:
         type: string
         default: windows
         description: "kernels hmc, mala: how the warm-up adapts the leapfrog step towards hmc_target_accept; dual-averaging: after every transition, Nesterov dual averaging of the log step on the acceptance probability (Stan's rule), the recording taking the averaged step, restarted where hmc_metric_states remakes the mass matrix; windows: every hmc_adapt_every transitions the step times exp(adapt_gain (rate - target)), the recording taking the last window's step (the seeding's tempered transitions always use windows)"
+      hmc_integrator:
+        type: string
+        default: leapfrog
+        description: "kernel hmc: leapfrog (the leapfrog in the mass matrix's metric), or split (the Gaussian-split integrator: the Gaussian of the mass matrix and its centre solved exactly, steps through the rest of A0 only; the step adapts to at most hmc_trajectory, which must be > 0; a trajectory leaving a parameter's bounds is rejected, not reflected)"
   run:
     type: object
     additionalProperties: false
