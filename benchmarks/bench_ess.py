@@ -313,6 +313,8 @@ def main(argv=None):
     ap.add_argument("--dense-warmup", type=int, default=1000, help="warm-up of NUTS with dense_mass=True")
     ap.add_argument("--dense-draws", type=int, default=4000, help="draws of NUTS with dense_mass=True")
     ap.add_argument("--dense-only", action="store_true", help="only depi's kernel and NUTS with dense_mass=True")
+    ap.add_argument("--split", action="store_true",
+                    help="also depi's kernel with the Gaussian-split integrator (hmc_integrator: split), row hmc_split")
     ap.add_argument("--z", type=float, default=4.5)
     args = ap.parse_args(argv)
     print(f"experiment {args.experiment}; load average at start: {' '.join(f'{v:.2f}' for v in os.getloadavg())}",
@@ -341,16 +343,22 @@ def main(argv=None):
 
     # From the start directly: no Metropolis sweeps, the kernel's warm-up (mass matrix, step) only.
     hmc_settings = default_kernel(cfg)
-    record = int(20_000 * sc)
-    stats["hmc"], sec, cpu, acc, state = run_depi(problem, hmc_settings, start, record)
-    n_trans = hmc_settings.burnin_sweeps + record
-    # With an integration time the count follows the adapted step (hmc_trajectory): the
-    # recorded transitions' count, also taken for the warm-up's (whose steps adapted).
-    per = hmc.leapfrog_steps(hmc_settings.hmc_leapfrog, hmc_settings.hmc_trajectory,
-                             float(state.kernels["hmc"].step[0]))
-    results["hmc"] = row(stats["hmc"], sec, cpu, n_trans * per, accept=acc, transitions=n_trans,
-                         leapfrog_per_transition=per, step="leapfrog")  # fmt: skip
-    print("hmc", json.dumps(results["hmc"]), flush=True)
+    variants = [("hmc", hmc_settings)]
+    if args.split:
+        variants.append(("hmc_split", dataclasses.replace(hmc_settings, hmc_integrator="split")))
+    for name, settings in variants:
+        record = int(20_000 * sc)
+        stats[name], sec, cpu, acc, state = run_depi(problem, settings, start, record)
+        n_trans = settings.burnin_sweeps + record
+        # With an integration time the count follows the adapted step (hmc_trajectory): the
+        # recorded transitions' count, also taken for the warm-up's (whose steps adapted).
+        steps = hmc.leapfrog_steps(settings.hmc_leapfrog, settings.hmc_trajectory, float(state.kernels["hmc"].step[0]))
+        results[name] = row(stats[name], sec, cpu, n_trans * steps, accept=acc, transitions=n_trans,
+                            leapfrog_per_transition=steps, integrator=settings.hmc_integrator,
+                            adapted_step=float(state.kernels["hmc"].step[0]), step="leapfrog")  # fmt: skip
+        print(name, json.dumps(results[name]), flush=True)
+        if name == "hmc":
+            per = steps
 
     if paper:
         # MALA: HMC's settings with one leapfrog step per transition, as many gradients as HMC.
@@ -386,17 +394,18 @@ def main(argv=None):
                 print(name, json.dumps(results[name]), flush=True)
                 if r["timed_compiles"]:
                     print(f"WARNING: {r['timed_compiles']} XLA compilations inside the timed {name} run", flush=True)
-                h = results["hmc"]
-                print(f"ratios hmc/{name}", json.dumps({
-                    "ess_per_s_params": h["ess_per_s_params"] / results[name]["ess_per_s_params"],
-                    "ess_per_s_worst": h["ess_per_s_worst"] / results[name]["ess_per_s_worst"],
-                    "us_per_leapfrog": h["us_per_leapfrog"] / results[name]["us_per_leapfrog"],
-                }), flush=True)  # fmt: skip
+                for mine, _ in variants:
+                    h = results[mine]
+                    print(f"ratios {mine}/{name}", json.dumps({
+                        "ess_per_s_params": h["ess_per_s_params"] / results[name]["ess_per_s_params"],
+                        "ess_per_s_worst": h["ess_per_s_worst"] / results[name]["ess_per_s_worst"],
+                        "us_per_leapfrog": h["us_per_leapfrog"] / results[name]["us_per_leapfrog"],
+                    }), flush=True)  # fmt: skip
     print(f"load average at end: {' '.join(f'{v:.2f}' for v in os.getloadavg())}", flush=True)
 
     status = 0
-    if paper:
-        s_hmc, s_met = stats["hmc"], stats["metropolis"]
+    for mine, _ in variants if paper else ():
+        s_hmc, s_met = stats[mine], stats["metropolis"]
         z_mean = (s_hmc["mean"] - s_met["mean"]) / np.hypot(s_hmc["mcse_mean"], s_met["mcse_mean"])
         z_rms = (s_hmc["rms"] - s_met["rms"]) / np.hypot(s_hmc["mcse_sd"], s_met["mcse_sd"])
         agree = bool(np.abs(z_mean).max() < args.z and np.abs(z_rms).max() < args.z)
@@ -407,8 +416,8 @@ def main(argv=None):
                      "max_abs_z_rms_if_5pct_wider": float(np.abs(z_wide).max()),
                      "f_metropolis": [float(s_met["mean"][-1]), float(s_met["rms"][-1])],
                      "f_hmc": [float(s_hmc["mean"][-1]), float(s_hmc["rms"][-1])]}  # fmt: skip
-        print("agreement", json.dumps(agreement))
-        status = 0 if agree else 1
+        print(f"agreement {mine}", json.dumps(agreement))
+        status = status or int(not agree)
     keep = ("ess_per_s_params", "ess_per_s_worst", "us_per_leapfrog")
     print(json.dumps({"experiment": args.experiment, **{k: {f: v[f] for f in keep} for k, v in results.items()}}))
     return status

@@ -10,7 +10,8 @@ the same observed fraction and pattern: components a with a mod 5 in {0, 3} (the
 - one chain of depi's default kernel (config.yaml's HMC settings: Gauss-Newton mass
   matrix at the start, integration time ``hmc_trajectory`` = 2.4, i.e. ceil(2.4 / eps0)
   leapfrog steps (``--leapfrog N``: N fixed steps instead, the kernel before the
-  integration time), the step adapted during ``--warmup`` transitions,
+  integration time; ``--integrator split``: the Gaussian-split integrator,
+  ``sampler.hmc_integrator``), the step adapted during ``--warmup`` transitions,
   then ``--record`` recorded transitions, every one kept; fewer where a transition is so
   slow that they would take more than ``--cell-seconds``, at least 200), timed without
   compilation (wall and CPU seconds, mass matrix and warm-up included);
@@ -57,18 +58,20 @@ from depi.sampler import SamplerSettings, init_state, sample
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def cell_config(D: int, m: int, leapfrog: int = 0):
+def cell_config(D: int, m: int, leapfrog: int = 0, integrator: str = "leapfrog"):
     raw = config.load(ROOT / "config" / "config.yaml").to_dict()
     if leapfrog:
         raw["sampler"].update(hmc_leapfrog=leapfrog, hmc_trajectory=0.0)
+    raw["sampler"]["hmc_integrator"] = integrator
     raw["experiment"] = f"scaling-D{D}-m{m}"
     raw["model"]["D"] = D
     raw["twin"].update(m=m, m_pred=0, observed=[a for a in range(D) if a % 5 in (0, 3)])
     return config.from_dict(raw)
 
 
-def run_cell(D: int, m: int, warmup: int, record: int, seed_max: int, budget: float, leapfrog: int = 0) -> dict:
-    cfg = cell_config(D, m, leapfrog)
+def run_cell(D: int, m: int, warmup: int, record: int, seed_max: int, budget: float, leapfrog: int = 0,
+             integrator: str = "leapfrog") -> dict:
+    cfg = cell_config(D, m, leapfrog, integrator)
     data = twin_data(cfg, m_pred=0)
     problem = make_problem(cfg, data)
     t0 = time.perf_counter()
@@ -157,6 +160,8 @@ def main(argv=None) -> int:
                     help="reuse the cells of an earlier run's output (its 'cell' lines), run only the others")
     ap.add_argument("--leapfrog", type=int, default=0,
                     help="this many fixed leapfrog steps per transition instead of config.yaml's integration time")
+    ap.add_argument("--integrator", choices=("leapfrog", "split"), default="leapfrog",
+                    help="the HMC integrator (sampler.hmc_integrator)")
     ap.add_argument("--skip", nargs="*", default=[], metavar="D,m", help="cells not to run (e.g. 200,1280)")
     args = ap.parse_args(argv)
     skip = {tuple(int(v) for v in c.split(",")) for c in args.skip}
@@ -169,7 +174,7 @@ def main(argv=None) -> int:
                 done[(c["D"], c["m"])] = c
                 print(line, flush=True)
     cells = [done.get((D, m)) or run_cell(D, m, args.warmup, args.record, args.seed_max, args.cell_seconds,
-                                          args.leapfrog)
+                                          args.leapfrog, args.integrator)
              for m in args.m for D in args.D if (D, m) not in skip]  # fmt: skip
     print(json.dumps({"skipped": sorted(skip)}), flush=True)
     a, b = fit(cells)
@@ -178,7 +183,7 @@ def main(argv=None) -> int:
     print(f"load average at end: {' '.join(f'{v:.2f}' for v in os.getloadavg())}", flush=True)
     # The settings of the cells run here (each cell's own: its "warmup" and "recorded").
     print(json.dumps({"cost_exponent_m": a, "cost_exponent_D": b, "warmup": args.warmup, "record": args.record,
-                      "leapfrog": args.leapfrog, "cells_from": str(args.cells_from) if args.cells_from else None,
+                      "leapfrog": args.leapfrog, "integrator": args.integrator, "cells_from": str(args.cells_from) if args.cells_from else None,
                       "cells": cells}))  # fmt: skip
     return 0
 
