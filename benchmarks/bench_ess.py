@@ -313,8 +313,8 @@ def main(argv=None):
     ap.add_argument("--dense-warmup", type=int, default=1000, help="warm-up of NUTS with dense_mass=True")
     ap.add_argument("--dense-draws", type=int, default=4000, help="draws of NUTS with dense_mass=True")
     ap.add_argument("--dense-only", action="store_true", help="only depi's kernel and NUTS with dense_mass=True")
-    ap.add_argument("--split", action="store_true",
-                    help="also depi's kernel with the Gaussian-split integrator (hmc_integrator: split), row hmc_split")
+    ap.add_argument("--other-integrator", action="store_true",
+                    help="also depi's kernel with the other hmc_integrator (leapfrog or split), row hmc_<it>")
     ap.add_argument("--z", type=float, default=4.5)
     args = ap.parse_args(argv)
     print(f"experiment {args.experiment}; load average at start: {' '.join(f'{v:.2f}' for v in os.getloadavg())}",
@@ -344,8 +344,9 @@ def main(argv=None):
     # From the start directly: no Metropolis sweeps, the kernel's warm-up (mass matrix, step) only.
     hmc_settings = default_kernel(cfg)
     variants = [("hmc", hmc_settings)]
-    if args.split:
-        variants.append(("hmc_split", dataclasses.replace(hmc_settings, hmc_integrator="split")))
+    if args.other_integrator:
+        other = "leapfrog" if hmc_settings.hmc_integrator == "split" else "split"
+        variants.append((f"hmc_{other}", dataclasses.replace(hmc_settings, hmc_integrator=other)))
     for name, settings in variants:
         record = int(20_000 * sc)
         stats[name], sec, cpu, acc, state = run_depi(problem, settings, start, record)

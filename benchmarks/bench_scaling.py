@@ -10,8 +10,8 @@ the same observed fraction and pattern: components a with a mod 5 in {0, 3} (the
 - one chain of depi's default kernel (config.yaml's HMC settings: Gauss-Newton mass
   matrix at the start, integration time ``hmc_trajectory`` = 2.4, i.e. ceil(2.4 / eps0)
   leapfrog steps (``--leapfrog N``: N fixed steps instead, the kernel before the
-  integration time; ``--integrator split``: the Gaussian-split integrator,
-  ``sampler.hmc_integrator``), the step adapted during ``--warmup`` transitions,
+  integration time; the Gaussian-split integrator, config.yaml's ``hmc_integrator``, or
+  ``--integrator leapfrog``), the step adapted during ``--warmup`` transitions,
   then ``--record`` recorded transitions, every one kept; fewer where a transition is so
   slow that they would take more than ``--cell-seconds``, at least 200), timed without
   compilation (wall and CPU seconds, mass matrix and warm-up included);
@@ -58,11 +58,12 @@ from depi.sampler import SamplerSettings, init_state, sample
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def cell_config(D: int, m: int, leapfrog: int = 0, integrator: str = "leapfrog"):
+def cell_config(D: int, m: int, leapfrog: int = 0, integrator: str | None = None):
     raw = config.load(ROOT / "config" / "config.yaml").to_dict()
     if leapfrog:
-        raw["sampler"].update(hmc_leapfrog=leapfrog, hmc_trajectory=0.0)
-    raw["sampler"]["hmc_integrator"] = integrator
+        raw["sampler"].update(hmc_leapfrog=leapfrog, hmc_trajectory=0.0, hmc_integrator="leapfrog")
+    if integrator:
+        raw["sampler"]["hmc_integrator"] = integrator
     raw["experiment"] = f"scaling-D{D}-m{m}"
     raw["model"]["D"] = D
     raw["twin"].update(m=m, m_pred=0, observed=[a for a in range(D) if a % 5 in (0, 3)])
@@ -70,7 +71,7 @@ def cell_config(D: int, m: int, leapfrog: int = 0, integrator: str = "leapfrog")
 
 
 def run_cell(D: int, m: int, warmup: int, record: int, seed_max: int, budget: float, leapfrog: int = 0,
-             integrator: str = "leapfrog") -> dict:
+             integrator: str | None = None) -> dict:
     cfg = cell_config(D, m, leapfrog, integrator)
     data = twin_data(cfg, m_pred=0)
     problem = make_problem(cfg, data)
@@ -160,8 +161,8 @@ def main(argv=None) -> int:
                     help="reuse the cells of an earlier run's output (its 'cell' lines), run only the others")
     ap.add_argument("--leapfrog", type=int, default=0,
                     help="this many fixed leapfrog steps per transition instead of config.yaml's integration time")
-    ap.add_argument("--integrator", choices=("leapfrog", "split"), default="leapfrog",
-                    help="the HMC integrator (sampler.hmc_integrator)")
+    ap.add_argument("--integrator", choices=("leapfrog", "split"), default=None,
+                    help="the HMC integrator (sampler.hmc_integrator; default: config.yaml's, split)")
     ap.add_argument("--skip", nargs="*", default=[], metavar="D,m", help="cells not to run (e.g. 200,1280)")
     args = ap.parse_args(argv)
     skip = {tuple(int(v) for v in c.split(",")) for c in args.skip}

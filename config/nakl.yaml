@@ -88,6 +88,7 @@ action:
   Rf: [1.0e+4, 1.0e+8, 1.0e+8, 1.0e+8]   # YAML 1.1 reads 1.0e4 as a string: the sign is needed
   measurement: gaussian
 sampler:
+  hmc_integrator: leapfrog  # reflected at the parameters' bounds (split rejects there; README: The integrator)
   # depi's default sampling (README: The neuron model). Measured: in the right basin this
   # kernel meets the gating and forecast targets (benchmarks/bench_nakl.py), but the
   # seeding does not find that basin: at m = 400 each annealed Gauss-Newton relaxation

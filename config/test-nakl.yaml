@@ -43,6 +43,7 @@ action:
   Rf: [1.0e+4, 1.0e+8, 1.0e+8, 1.0e+8]   # YAML 1.1 reads 1.0e4 as a string: the sign is needed
   measurement: gaussian
 sampler:
+  hmc_integrator: leapfrog  # reflected at the parameters' bounds (split rejects there; README: The integrator)
   # The paper's protocol (Metropolis annealing, then Metropolis sweeps): it runs the whole
   # pipeline in seconds (measured, one chain, this file with the engine at 8a756fc and a
   # registered nakl: 17 s including compilation, 1,000 sweeps/s), which is this file's job;

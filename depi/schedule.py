@@ -136,8 +136,9 @@ class SamplerSettings:
         (:func:`depi.kernels.hmc.split_propose`), which solves the flow of the Gaussian
         the mass matrix and its centre describe exactly and steps only through the rest
         of A0; its step adapts to at most ``hmc_trajectory`` (which must be > 0), and a
-        trajectory leaving a parameter's bounds is rejected, not reflected. MALA and the
-        seeding's tempered transitions use the leapfrog.
+        trajectory leaving a parameter's bounds is rejected, not reflected. MALA, the
+        seeding's tempered transitions and a window running past the data (the tail
+        kernel) use the leapfrog.
     """
 
     beta0: float = 0.01

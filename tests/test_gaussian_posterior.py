@@ -32,7 +32,8 @@ KERNELS = {
 # The Gaussian-split integrator (hmc_integrator: split): centred at the seeded minimum, the
 # posterior's mode, it is exact here and the step stops at the integration time; with the
 # mass matrix remade from warm-up states its centre is their mean, off the mode, so the
-# steps through the rest of A0 (a linear term here) carry the trajectory's error.
+# steps through the rest of A0 (a linear term here) carry the trajectory's error. (With a
+# tail the kernel keeps the leapfrog: that case checks the setting changes nothing there.)
 KERNELS["hmc_split"] = (dict(kernel="hmc", burnin="relax", relax_starts=2, hmc_warmup=1_000, hmc_trajectory=2.4,
                              hmc_adaptation="dual-averaging", hmc_integrator="split", thin=1), 20_000)
 KERNELS["hmc_split_metric"] = (dict(kernel="hmc", burnin="relax", relax_starts=2, hmc_warmup=1_000, hmc_trajectory=2.4,

@@ -144,7 +144,8 @@ def find_step(problem, settings, path, params, state: State, rng, rows: int) -> 
     if settings.hmc_adaptation != "dual-averaging":
         return
     target = problem.target if rows == problem.m + 1 else head_target(problem.target, rows)
-    one = leapfrog(settings)._replace(n=1, time=0.0, jitter=0.0)  # the recorded kernel's integrator, one step
+    # the recorded kernel's integrator, one step
+    one = leapfrog(settings, tail=rows < problem.m + 1)._replace(n=1, time=0.0, jitter=0.0)
     problem.model.kernels.hmc_find_step(np.ascontiguousarray(path[:rows]), params, state, target, one, rng)
 
 
@@ -173,7 +174,8 @@ def describe(settings) -> str:
     """This kernel and its settings in a sentence (the report's front page, :mod:`depi.frontpage`)."""
     integrator = ("; the Gaussian-split integrator (the Gaussian of the mass matrix about the point it was made at "
                   "solved exactly, the steps through the rest of A0; a trajectory leaving a parameter's bounds "
-                  "rejected), the step at most the integration time" if settings.hmc_integrator == "split" else "")
+                  "rejected), the step at most the integration time (the leapfrog where the window runs past the "
+                  "last observation)" if settings.hmc_integrator == "split" else "")
     return ("Hamiltonian Monte Carlo, " + gradient_settings(settings, settings.hmc_leapfrog, settings.hmc_trajectory)
             + integrator + "; where the window runs past the last observation, the mass matrix covers the rows up to it and the "
             "rows after it are sampled in their model-error coordinates (each transition: HMC on the rest with the "
@@ -217,14 +219,17 @@ def schedule(settings, phase) -> Schedule:
                     settings.hmc_adaptation == "dual-averaging")  # fmt: skip
 
 
-def leapfrog(settings, n: int | None = None) -> Leapfrog:
+def leapfrog(settings, n: int | None = None, tail: bool = False) -> Leapfrog:
     """The recorded phases' trajectory settings (``hmc_leapfrog``, ``hmc_trajectory``,
     ``hmc_jitter``, and for kernel hmc ``hmc_integrator``: with ``split`` the step adapts to
     at most the integration time); with ``n``: n fixed leapfrog steps (MALA's 1, the
-    seeding's ``hmc_leapfrog``)."""
+    seeding's ``hmc_leapfrog``). With ``tail`` (a window running past the data,
+    :func:`hmc_tail_run`) the integrator is the leapfrog whatever ``hmc_integrator`` says:
+    on the prediction posterior the split integrator's worst-value ESS per CPU second was
+    0.68 times the leapfrog's (README: The integrator)."""
     if n is not None:
         return Leapfrog(int(n), 0.0, float(settings.hmc_jitter))
-    split = settings.kernel == NAME and settings.hmc_integrator == "split"
+    split = settings.kernel == NAME and settings.hmc_integrator == "split" and not tail
     return Leapfrog(int(settings.hmc_leapfrog), float(settings.hmc_trajectory), float(settings.hmc_jitter), split,
                     float(settings.hmc_trajectory) if split else float("inf"))  # fmt: skip
 
@@ -242,8 +247,8 @@ def run(kernels, target, settings, sched, path, params, state, rng, s0, n, rec) 
     if rows == path.shape[0]:
         kernels.hmc_run(path, params, state, target, sched, leapfrog(settings), rng, s0, n, rec)
     else:
-        kernels.hmc_tail_run(path, params, state, target, head_target(target, rows), sched, leapfrog(settings), rng, s0,
-                             n, rec)  # fmt: skip
+        kernels.hmc_tail_run(path, params, state, target, head_target(target, rows), sched,
+                             leapfrog(settings, tail=True), rng, s0, n, rec)  # fmt: skip
 
 
 def gauss_newton(path, params, target, ridge, band, border, C):
