@@ -176,8 +176,10 @@ def describe(settings) -> str:
                   "solved exactly, the steps through the rest of A0; a trajectory leaving a parameter's bounds "
                   "rejected), the step at most the integration time (the leapfrog where the window runs past the "
                   "last observation)" if settings.hmc_integrator == "split" else "")
-    return ("Hamiltonian Monte Carlo, " + gradient_settings(settings, settings.hmc_leapfrog, settings.hmc_trajectory)
-            + integrator + "; where the window runs past the last observation, the mass matrix covers the rows up to it and the "
+    steps = gradient_settings(settings, settings.hmc_leapfrog, settings.hmc_trajectory)
+    if integrator:
+        steps = steps.replace(" leapfrog steps per transition", " steps per transition", 1)
+    return ("Hamiltonian Monte Carlo, " + steps + integrator + "; where the window runs past the last observation, the mass matrix covers the rows up to it and the "
             "rows after it are sampled in their model-error coordinates (each transition: HMC on the rest with the "
             "tail's residuals fixed, then the residuals drawn afresh, both exact)")  # fmt: skip
 
