@@ -47,7 +47,6 @@ sampler:
   hmc_trajectory: 2.4  # integration time: ceil(2.4 / eps0) leapfrog steps, however far eps0 adapts (README: Scaling)
   hmc_metric_states: 0  # 0: the mass matrix is the Hessian at the minimum throughout; nakl.yaml: 20 (README: The mass matrix)
   hmc_adaptation: dual-averaging  # Stan's rule; windows: the step every hmc_adapt_every transitions (README: The step)
-  hmc_integrator: split  # the Gaussian of the mass matrix solved exactly, steps through the rest of A0 (README: The integrator)
   beta0: 0.01
   # Used by burnin: paper / kernel: metropolis only:
   anneal_sweeps: 200000

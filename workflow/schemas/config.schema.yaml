@@ -214,7 +214,7 @@ properties:
       hmc_integrator:
         type: string
         default: leapfrog
-        description: "kernel hmc: leapfrog (the leapfrog in the mass matrix's metric), or split (the Gaussian-split integrator: the Gaussian of the mass matrix and its centre solved exactly, steps through the rest of A0 only; the step adapts to at most hmc_trajectory, which must be > 0; a trajectory leaving a parameter's bounds is rejected, not reflected; the leapfrog where the window runs past the last observation, in MALA and in the seeding; config.yaml: split)"
+        description: "kernel hmc: leapfrog (the leapfrog in the mass matrix's metric), or split (the Gaussian-split integrator: the Gaussian of the mass matrix and its centre solved exactly, steps through the rest of A0 only; the step adapts to at most hmc_trajectory, which must be > 0; a trajectory leaving a parameter's bounds is rejected, not reflected; the leapfrog where the window runs past the last observation, in MALA and in the seeding; opt-in: its trajectories diverged where the leapfrog's did not, README: The integrator)"
   run:
     type: object
     additionalProperties: false
