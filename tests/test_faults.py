@@ -12,6 +12,7 @@ import fcntl
 import json
 import os
 import random
+import re
 import shutil
 import signal
 import subprocess
@@ -116,7 +117,10 @@ def test_raised_chains_after_an_edit_never_merge_mixed_chains(copy, tmp_path):
     out = snakemake(run, edited, check=False)
     text = out.stdout + out.stderr
     assert out.returncode != 0
-    assert "chain_00/chunk_0002.zarr: written under a different configuration (action.Rf changed" in text, text[-4000:]
+    # Whichever job reads chain 0's old stores first refuses (merge reads its last chunk, draws every chunk from
+    # the first; their order is Snakemake's): by the store's name and the changed key either way.
+    refused = r"chain_00/chunk_000\d\.zarr: written under a different configuration \(action\.Rf changed"
+    assert re.search(refused, text), text[-4000:]
     assert "100.0 in the store, 50.0 expected" in text
     summary = json.loads((results(run) / "summary.json").read_text())
     assert summary["chains"] == 2 and summary["config"]["action"]["Rf"] == 100.0  # the old result stands
