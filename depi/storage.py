@@ -52,6 +52,7 @@ file), built by :mod:`depi.draws` and written atomically by :func:`save_draws`.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import ctypes
 import dataclasses
@@ -66,6 +67,7 @@ from pathlib import Path
 
 import numpy as np
 import zarr
+import zarr.core.sync
 
 from depi import provenance
 from depi.burnin import Seeding
@@ -333,6 +335,24 @@ def _into_place(tmp: Path, target: Path) -> None:
         shutil.rmtree(old)
 
 
+async def _other_tasks_done(seconds: float) -> None:
+    me = asyncio.current_task()
+    deadline = asyncio.get_running_loop().time() + seconds
+    while pending := [t for t in asyncio.all_tasks() if t is not me]:
+        left = deadline - asyncio.get_running_loop().time()
+        if left <= 0:
+            return
+        await asyncio.wait(pending, timeout=left)
+
+
+def _settle_writes(seconds: float = 30.0) -> None:
+    """Wait for zarr's writes still in flight. When one chunk's write fails, zarr raises
+    at once while its sibling writes run on in zarr's IO loop, and each recreates its
+    directories (the parent ``mkdir``) before writing: removing a failed store before
+    they end can leave it behind (seen under ENOSPC, about 1 write in 15)."""
+    zarr.core.sync.sync(_other_tasks_done(seconds))
+
+
 def _named(exc: OSError, target: Path) -> OSError:
     """The same error, naming the store (and the file, where the OS said which)."""
     where = f" ({exc.filename})" if exc.filename else ""
@@ -367,6 +387,7 @@ def atomic_group(target: str | os.PathLike, kind: str, attrs: dict | None = None
             raise _named(exc, target) from exc
         finally:
             if tmp.exists():
+                _settle_writes()
                 shutil.rmtree(tmp, ignore_errors=True)
 
 

@@ -429,6 +429,19 @@ def test_a_full_disk_is_reported_with_enospc_and_the_file(tmp_path):
 
 
 @FULL_DISK
+def test_a_failed_store_write_leaves_nothing_even_with_writes_in_flight(tmp_path):
+    """zarr raises on the first chunk that fails while its other chunks' writes run on
+    (each making its directory first): without waiting for them, about 1 failed write in
+    15 left its temporary store behind, so 60 in a row leave one with probability 0.98."""
+    with tmpfs(tmp_path / "small", "256k") as disk:
+        values = np.random.default_rng(0).random((4, 100_000))
+        for _ in range(60):
+            with pytest.raises(OSError, match="No space left on device"):
+                storage.save_accumulators(disk / "posterior.zarr", Moments(3, *values), 5, 10, ["f"])
+            assert list(disk.iterdir()) == []
+
+
+@FULL_DISK
 def test_a_full_disk_in_the_workflow_names_enospc_and_the_recording(copy, base):
     run, config = copy
     r = results(run)
