@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from depi import ess
+from depi.kernels.hmc import MAX_DELTA_H
 
 
 def common_draws(counts) -> int:
@@ -82,13 +83,25 @@ ACCEPT_TOLERANCE = 0.15
 EBFMI_MIN = 0.3
 
 
-def kernel_warnings(kernel: str, initial_step: float, target_accept: float, steps, accept, energies) -> list[str]:
+def kernel_warnings(kernel: str, initial_step: float, target_accept: float, steps, accept, energies,
+                    diverging=None) -> list[str]:  # fmt: skip
     """Warnings on the recording kernel of every chain: ``steps`` (chain,) its adapted
     step (gradient kernels; None for Metropolis, whose per-site steps follow each value's
     own posterior width), ``accept`` (chain,) its mean acceptance while recording (of
     the class farthest from the target), ``energies`` (chain, 5) the running sums of :func:`ebfmi`
-    (None for Metropolis, which has no Hamiltonian)."""
+    (None for Metropolis, which has no Hamiltonian), ``diverging`` (chain, 2): of each
+    chain's kept draws, how many came from a divergent transition, and how many there are
+    (None: not checked; always 0 for Metropolis)."""
     out = []
+    if diverging is not None:
+        div = np.asarray(diverging, dtype=np.int64).reshape(-1, 2)
+        bad = np.flatnonzero(div[:, 0] > 0)
+        if bad.size:
+            counts = ", ".join(f"{div[c, 0]:,} of {div[c, 1]:,}" for c in bad)
+            out.append(f"{kernel}: divergent transitions while recording in chain(s) {bad.tolist()} ({counts} kept "
+                       f"draws; energy error above {MAX_DELTA_H:g}): trajectories there leave the region the step "
+                       "suits, so the chain may under-sample it and the moments may be biased (a smaller step: "
+                       "hmc_target_accept nearer 1, or the leapfrog integrator)")  # fmt: skip
     if steps is not None:
         ratio = np.asarray(steps, dtype=float) / float(initial_step)
         bad = np.flatnonzero(ratio < STEP_COLLAPSE)

@@ -126,16 +126,18 @@ def forecast(cfg: ExperimentConfig, twin_path: Path, posterior: Path, checkpoint
 def chain_diagnostics(cfg: ExperimentConfig, problem: Problem, chains: list[list[Path]], fp: dict) -> dict:
     """ESS, R-hat (arviz, on the thinned samples of every chain), the chains' action
     levels during recording and the recording kernel's checks (adapted step, recorded
-    acceptance, E-BFMI: :func:`depi.diagnostics.kernel_warnings`); warnings when R-hat
+    acceptance, E-BFMI, divergent transitions among the kept draws:
+    :func:`depi.diagnostics.kernel_warnings`); warnings when R-hat
     > 1.01, chains sit in different basins, or a kernel check fails."""
     draws, action_means, action_sds, action_traces, seconds = [], [], [], [], 0.0
     kernel = KERNELS[cfg.sampler.kernel]
-    tunings, accepts = [], []
+    tunings, accepts, diverging = [], [], []
     for paths in chains:
         state, trace, infos = storage.load_chain(paths, expect=fp)
         seconds += sum(i["seconds"] for i in infos)
         tunings.append(kernel.tuning(cfg.sampler, state.kernels[cfg.sampler.kernel]))
         accepts.append(recorded_acceptance([trace], cfg.sampler.burnin_sweeps, tunings[-1]["target_accept"]))
+        diverging.append((int(trace.sample_diverging.sum()), int(trace.sample_diverging.size)))
         draws.append(np.concatenate([trace.samples_path.reshape(trace.sample_sweep.size, -1), trace.samples_params],
                                     axis=1))  # fmt: skip
         recorded = trace.action[trace.trace_sweep >= cfg.sampler.burnin_sweeps]
@@ -146,6 +148,7 @@ def chain_diagnostics(cfg: ExperimentConfig, problem: Problem, chains: list[list
     names += list(problem.model.param_names)
     out = {"action_level_per_chain": action_means, "action_sd_per_chain": action_sds, "warnings": []}
     out["accept_recorded_per_chain"] = accepts
+    out["divergent_draws_per_chain"] = [d for d, _ in diverging]
     steps = None if tunings[0]["step"] is None else [t["step"] for t in tunings]
     energies = None if tunings[0]["energy"] is None else [t["energy"] for t in tunings]
     if steps is not None:
@@ -153,7 +156,7 @@ def chain_diagnostics(cfg: ExperimentConfig, problem: Problem, chains: list[list
     if energies is not None:
         out["ebfmi_per_chain"] = [ebfmi(e) for e in energies]
     out["warnings"] += kernel_warnings(cfg.sampler.kernel, tunings[0]["initial_step"], tunings[0]["target_accept"],
-                                       steps, accepts, energies)  # fmt: skip
+                                       steps, accepts, energies, diverging)  # fmt: skip
     if len(draws) < 2 or min(d.shape[0] for d in draws) < 4:
         out["warnings"].append("fewer than 2 chains or 4 thinned samples per chain: no R-hat")
         for w in out["warnings"]:

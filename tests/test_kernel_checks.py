@@ -1,4 +1,5 @@
-"""The summary's checks of the recording kernel (:func:`depi.diagnostics.kernel_warnings`):
+"""The summary's checks of the recording kernel (:func:`depi.diagnostics.kernel_warnings`:
+the adapted step, the recorded acceptance, E-BFMI, divergent transitions):
 each is provoked by a real chain on an exactly Gaussian posterior with a kernel made
 bad in one way, and stays silent on the healthy kernel."""
 
@@ -30,7 +31,7 @@ def checks(problem, settings, metric_scale=1.0, shift=0.0, chains=2):
     that much, far out in the tail); return the kernel's warnings and the per-chain
     figures they come from."""
     kernel = KERNELS[settings.kernel]
-    tunings, accepts = [], []
+    tunings, accepts, diverging = [], [], []
     for seed in np.random.SeedSequence(3).spawn(chains):
         state = init_state(problem, settings, seed)
         state.path = state.path + shift
@@ -42,12 +43,14 @@ def checks(problem, settings, metric_scale=1.0, shift=0.0, chains=2):
         trace = sample(problem, settings, state, settings.burnin_sweeps + RECORD)
         tunings.append(kernel.tuning(settings, state.kernels[settings.kernel]))
         accepts.append(recorded_acceptance([trace], settings.burnin_sweeps, tunings[-1]["target_accept"]))
+        diverging.append((int(trace.sample_diverging.sum()), trace.sample_diverging.size))
     t0 = tunings[0]
     steps = [t["step"] for t in tunings]
     energies = [t["energy"] for t in tunings]
-    warnings = kernel_warnings(settings.kernel, t0["initial_step"], t0["target_accept"], steps, accepts, energies)
+    warnings = kernel_warnings(settings.kernel, t0["initial_step"], t0["target_accept"], steps, accepts, energies,
+                               diverging)  # fmt: skip
     return warnings, {"step_ratio": np.array(steps) / t0["initial_step"], "accept": np.array(accepts),
-                      "ebfmi": np.array([ebfmi(e) for e in energies])}  # fmt: skip
+                      "ebfmi": np.array([ebfmi(e) for e in energies]), "diverging": np.array(diverging)}  # fmt: skip
 
 
 HEALTHY = dict(kernel="hmc", burnin="relax", relax_starts=1, hmc_warmup=500, hmc_leapfrog=4, thin=1)
@@ -89,6 +92,19 @@ def test_low_ebfmi_warns(problem):
     assert any("E-BFMI" in w for w in warnings), warnings
 
 
+def test_divergent_transitions_warn(problem):
+    # No warm-up and a step past the leapfrog's stability limit (2, in the coordinates
+    # the mass matrix, the posterior's own Hessian here, whitens): the energy error grows
+    # by a factor of about 2.4^2 per leapfrog step, past 1,000 within the 8 steps.
+    settings = SamplerSettings(**dict(HEALTHY, hmc_warmup=0, hmc_step=2.2, hmc_leapfrog=8))
+    warnings, fig = checks(problem, settings)
+    div = fig["diverging"]
+    assert (div[:, 0] > 0.5 * div[:, 1]).all(), div
+    text = [w for w in warnings if "divergent transitions" in w]
+    assert len(text) == 1, warnings
+    assert f"chain(s) [0, 1] ({div[0, 0]:,} of {RECORD:,}, {div[1, 0]:,} of {RECORD:,} kept draws" in text[0]
+
+
 def test_energy_sums_reproduce_arviz_bfmi(problem):
     # The kernel's running sums (the jitted update every recorded transition makes) give
     # ArviZ's E-BFMI of the whole series; transitions before record_from are left out.
@@ -108,5 +124,7 @@ def test_checks_name_the_chains():
     assert "collapsed to [0.005] of its initial 0.2 in chain(s) [1]" in w[0]
     assert "acceptance while recording [0.4] in chain(s) [1]" in w[1]
     assert "E-BFMI [0.009] in chain(s) [0]" in w[2]
+    w = kernel_warnings("hmc", 0.2, 0.8, [0.19, 0.18], [0.79, 0.8], None, [(0, 400), (3, 400)])
+    assert len(w) == 1 and "divergent transitions while recording in chain(s) [1] (3 of 400 kept draws" in w[0]
     assert kernel_warnings("metropolis", 0.5, 0.4, None, [0.41, 0.38], None) == []
     assert "acceptance" in kernel_warnings("metropolis", 0.5, 0.4, None, [0.41, np.nan], None)[0]
