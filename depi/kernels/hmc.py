@@ -75,7 +75,7 @@ from depi.kernels.tail import (
 
 NAME = "hmc"
 TEMPLATES = ("gauss_newton", "energy_gradient", "hmc_workspace", "reflections", "reflect_drift", "hmc_start",
-             "leapfrog_steps", "split_propose", "hmc_propose", "hmc_metropolis", "hmc_metropolis_split", "hmc_alpha", "hmc_diverging",
+             "leapfrog_steps", "whitened_gradient", "split_propose", "hmc_propose", "hmc_metropolis", "hmc_metropolis_split", "hmc_alpha", "hmc_diverging",
              "hmc_commit", "hmc_transition", "hmc_adapt", "hmc_energy", "hmc_run", "hmc_tail_run", "hmc_advance", "hmc_find_step")  # fmt: skip
 PRECONDITIONED = True
 #: Runtime estimate (workflow/rules/common.smk): ns per path value and leapfrog step,
@@ -455,6 +455,17 @@ def reflect_drift(z, p, v, eps, lo, hi, N, U, Wm, c):
     return False
 
 
+@inline
+def whitened_gradient(z, work, target, gz, v, cols, border):
+    """A0 at z, its gradient ``gz``, and v = L^{-1} gz: the gradient in the whitened
+    momenta's coordinates, each integrator's kick (M = L L^T, the mass matrix)."""
+    a = energy_gradient(z, work, target, gz)
+    for i in range(v.shape[0]):
+        v[i] = gz[i]
+    solve_lower(cols, border, v)
+    return a
+
+
 def hmc_propose(state, target, leap, rng, work):
     """The leapfrog trajectory of one transition from the workspace's current point
     (``hmc_start``) to z, gz (and the workspace's path and parameters): the steps of
@@ -493,10 +504,7 @@ def hmc_propose(state, target, leap, rng, work):
         if not reflect_drift(z, p, v, eps, lo, hi, N, U, Wm, c):
             inside = False
             break
-        a_new = energy_gradient(z, work, target, gz)
-        for i in range(S):
-            v[i] = gz[i]
-        solve_lower(cols, border, v)
+        a_new = whitened_gradient(z, work, target, gz, v, cols, border)
         h = eps if step_i < n_leap - 1 else 0.5 * eps
         for i in range(S):
             p[i] -= h * v[i]
@@ -554,10 +562,7 @@ def split_propose(state, target, n_leap, eps, kinetic0, work):
         for k in range(K):
             if not lo[k] <= z[N + k] <= hi[k]:
                 return False, a_new, kinetic0, 0.0
-        a_new = energy_gradient(z, work, target, gz)
-        for i in range(S):
-            v[i] = gz[i]
-        solve_lower(cols, border, v)
+        a_new = whitened_gradient(z, work, target, gz, v, cols, border)
         h = eps if step_i < n_leap - 1 else 0.5 * eps
         for i in range(S):
             p[i] -= h * (v[i] - wv[i])
