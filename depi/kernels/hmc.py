@@ -176,19 +176,19 @@ def describe(settings) -> str:
                   "solved exactly, the steps through the rest of A0; a trajectory leaving a parameter's bounds "
                   "rejected), the step at most the integration time (the leapfrog where the window runs past the "
                   "last observation)" if settings.hmc_integrator == "split" else "")
-    steps = gradient_settings(settings, settings.hmc_leapfrog, settings.hmc_trajectory)
-    if integrator:
-        steps = steps.replace(" leapfrog steps per transition", " steps per transition", 1)
+    steps = gradient_settings(settings, settings.hmc_leapfrog, settings.hmc_trajectory,
+                              "step" if integrator else "leapfrog step")  # fmt: skip
     return ("Hamiltonian Monte Carlo, " + steps + integrator + "; where the window runs past the last observation, the mass matrix covers the rows up to it and the "
             "rows after it are sampled in their model-error coordinates (each transition: HMC on the rest with the "
             "tail's residuals fixed, then the residuals drawn afresh, both exact)")  # fmt: skip
 
 
-def gradient_settings(settings, leapfrog: int, trajectory: float = 0.0) -> str:
-    """The settings HMC and MALA share, as :func:`describe` words them."""
+def gradient_settings(settings, leapfrog: int, trajectory: float = 0.0, step_word: str = "leapfrog step") -> str:
+    """The settings HMC and MALA share, as :func:`describe` words them (``step_word``:
+    what one integrator step is called)."""
     method = {"lbfgs": "L-BFGS-B", "gn": "damped Gauss-Newton"}.get(settings.relax_method, settings.relax_method)
-    steps = (f"ceil({trajectory:g} / eps0) leapfrog steps per transition (integration time {trajectory:g})"
-             if trajectory > 0 else f"{leapfrog} leapfrog step{'s' if leapfrog != 1 else ''} per transition")
+    steps = (f"ceil({trajectory:g} / eps0) {step_word}s per transition (integration time {trajectory:g})"
+             if trajectory > 0 else f"{leapfrog} {step_word}{'s' if leapfrog != 1 else ''} per transition")
     n = int(settings.hmc_metric_states)
     later = (f", then halfway through the warm-up the Gauss-Newton Hessian averaged over {n} of the chain's states "
              "in its second quarter" if n > 0 else "")
