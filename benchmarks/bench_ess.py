@@ -124,11 +124,12 @@ def ess_and_mcse(path_draws, param_draws):
     }
 
 
-def run_depi(problem, settings, start, record):
+def run_depi(problem, settings, start, record, seed=0):
     """Warm-up (adaptation) then ``record`` recorded steps from ``start``; time excludes compilation.
-    Returns (ESS stats, seconds, CPU seconds, recorded acceptance, the chain's final state)."""
+    Returns (ESS stats, with ``divergent``: the recorded transitions that diverged, seconds,
+    CPU seconds, recorded acceptance, the chain's final state)."""
     path, params = start
-    state = init_state(problem, settings, 0)
+    state = init_state(problem, settings, seed)
     state.path, state.params = path.copy(), params.copy()
     # Compile: every phase of the chain for 2 sweeps or transitions, on a copy (a full-length
     # warm-up here would double the cost of a slow posterior's warm-up, e.g. nakl's).
@@ -139,6 +140,7 @@ def run_depi(problem, settings, start, record):
     trace = sample(problem, settings, state, settings.burnin_sweeps + record)
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     stats = ess_and_mcse(trace.samples_path, trace.samples_params)
+    stats["divergent"] = int(trace.sample_diverging.sum())
     rec = trace.trace_sweep >= settings.burnin_sweeps
     return stats, seconds, cpu, float(np.nanmean(trace.accept[rec, 0])), state
 
@@ -383,8 +385,10 @@ def main(argv=None):
             if not args.no_dense:
                 runs.append(("nuts_dense", True, args.dense_warmup, args.dense_draws))
             for name, dense, warmup, draws in runs:
-                # Dense: one run, its compile events subtracted (running it twice would double hours).
-                r = run_nuts(problem, start, warmup=warmup, draws=draws, dense=dense, compile_first=not dense)
+                # Dense, and the neuron's slow posterior: one run, its compile events subtracted
+                # (running it twice would double hours).
+                once = dense or args.experiment == "nakl"
+                r = run_nuts(problem, start, warmup=warmup, draws=draws, dense=dense, compile_first=not once)
                 stats[name] = ess_and_mcse(r["path"], r["params"])
                 results[name] = row(stats[name], r["seconds"], r["cpu"], r["leapfrog"], accept=r["accept"],
                                     leapfrog=r["leapfrog"], warmup=warmup, warmup_leapfrog=r["warmup_leapfrog"],
