@@ -126,8 +126,11 @@ def ess_and_mcse(path_draws, param_draws):
 
 def run_depi(problem, settings, start, record, seed=0):
     """Warm-up (adaptation) then ``record`` recorded steps from ``start``; time excludes compilation.
-    Returns (ESS stats, with ``divergent``: the recorded transitions that diverged, seconds,
-    CPU seconds, recorded acceptance, the chain's final state)."""
+    Returns (ESS stats, with ``divergent``: the recorded transitions that diverged, and
+    ``record_seconds``: the recording's share of the seconds, seconds, CPU seconds,
+    recorded acceptance, the chain's final state). The warm-up and the recording run as
+    two calls (the same chain as one: tests/test_chunks.py), so that a gradient kernel's
+    cost per step can be taken from the recording alone, where its step count is fixed."""
     path, params = start
     state = init_state(problem, settings, seed)
     state.path, state.params = path.copy(), params.copy()
@@ -137,10 +140,14 @@ def run_depi(problem, settings, start, record, seed=0):
                                 settle_sweeps=min(settings.settle_sweeps, 2), hmc_warmup=min(settings.hmc_warmup, 2))
     sample(problem, short, state.copy(), short.burnin_sweeps + 2)
     t0, c0 = time.perf_counter(), time.process_time()
-    trace = sample(problem, settings, state, settings.burnin_sweeps + record)
-    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
+    sample(problem, settings, state, settings.burnin_sweeps)
+    t1 = time.perf_counter()
+    trace = sample(problem, settings, state, record)
+    t2 = time.perf_counter()
+    seconds, cpu = t2 - t0, time.process_time() - c0
     stats = ess_and_mcse(trace.samples_path, trace.samples_params)
     stats["divergent"] = int(trace.sample_diverging.sum())
+    stats["record_seconds"] = t2 - t1
     rec = trace.trace_sweep >= settings.burnin_sweeps
     return stats, seconds, cpu, float(np.nanmean(trace.accept[rec, 0])), state
 
@@ -356,9 +363,12 @@ def main(argv=None):
         # With an integration time the count follows the adapted step (hmc_trajectory): the
         # recorded transitions' count, also taken for the warm-up's (whose steps adapted).
         steps = hmc.leapfrog_steps(settings.hmc_leapfrog, settings.hmc_trajectory, float(state.kernels["hmc"].step[0]))
+        # Per step: the recording's seconds over its steps (the warm-up's count varies with its
+        # adapting step: on nakl its first half takes about 120 steps per transition, not 16).
         results[name] = row(stats[name], sec, cpu, n_trans * steps, accept=acc, transitions=n_trans,
                             leapfrog_per_transition=steps, integrator=settings.hmc_integrator,
-                            adapted_step=float(state.kernels["hmc"].step[0]), step="leapfrog")  # fmt: skip
+                            adapted_step=float(state.kernels["hmc"].step[0]), step="leapfrog",
+                            us_per_leapfrog=1e6 * stats[name]["record_seconds"] / (record * steps))  # fmt: skip
         print(name, json.dumps(results[name]), flush=True)
         if name == "hmc":
             per = steps
