@@ -26,12 +26,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_ess  # noqa: E402
 
-from depi import config  # noqa: E402
-from depi.experiment import make_problem, twin_data  # noqa: E402
-from depi.guard import overlaid  # noqa: E402
 from depi.kernels import hmc  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def variant(text: str) -> tuple[str, dict]:
@@ -57,9 +52,7 @@ def main(argv=None):
     ap.add_argument("--seeds", default="0,1,2,3")
     ap.add_argument("--record", type=int, default=20_000)
     args = ap.parse_args(argv)
-    cfg = config.from_dict(overlaid(ROOT / "config/config.yaml", [ROOT / "config" / bench_ess.EXPERIMENTS[args.experiment]]))
-    data = twin_data(cfg, m_pred=0)
-    problem = make_problem(cfg, data)
+    cfg, data, problem = bench_ess.experiment(args.experiment)
     start = bench_ess.start_point(args.experiment, cfg, problem, data)
     print(f"{args.experiment}: start A0 = {problem.action(*start):.2f}", flush=True)
     base = bench_ess.default_kernel(cfg)

@@ -277,11 +277,12 @@ def run_nuts(problem, start, warmup, draws, seed=0, dense=False, compile_first=T
             "timed_compiles": timed_compiles}  # fmt: skip
 
 
-def row(stats, seconds, cpu, steps, **extra):
-    """One sampler's figures: ESS/s of the worst parameter and of the worst path value."""
+def row(stats, seconds, cpu, steps, step_seconds=None, **extra):
+    """One sampler's figures: ESS/s of the worst parameter and of the worst path value, and
+    microseconds per step: ``step_seconds`` (default: all the ``seconds``) over ``steps``."""
     ess, K = stats["ess"], stats["K"]
     return {"ess_per_s_params": float(ess[-K:].min() / seconds), "ess_per_s_worst": float(ess[:-K].min() / seconds),
-            "us_per_leapfrog": 1e6 * seconds / steps, "ess_params": float(ess[-K:].min()),
+            "us_per_leapfrog": 1e6 * (seconds if step_seconds is None else step_seconds) / steps, "ess_params": float(ess[-K:].min()),
             "ess_worst": float(ess[:-K].min()), "seconds": float(seconds), "cpu_seconds": float(cpu),
             **extra}  # fmt: skip
 
@@ -300,6 +301,14 @@ def default_kernel(cfg) -> SamplerSettings:
     base = own if own.kernel in ("hmc", "mala") else config.load(ROOT / "config" / "config.yaml").sampler
     return SamplerSettings(**{**vars(base), "kernel": "hmc", "burnin": "paper", "anneal_sweeps": 0,
                               "settle_sweeps": 0, "thin": 1, "trace_stride": 100})  # fmt: skip
+
+
+def experiment(name):
+    """(config, twin data, problem) of :data:`EXPERIMENTS` ``name``, as the workflow runs
+    it: its file over config/config.yaml."""
+    cfg = config.from_dict(overlaid(ROOT / "config/config.yaml", [ROOT / "config" / EXPERIMENTS[name]]))
+    data = twin_data(cfg, m_pred=0)
+    return cfg, data, make_problem(cfg, data)
 
 
 def start_point(name, cfg, problem, data):
@@ -329,10 +338,7 @@ def main(argv=None):
     print(f"experiment {args.experiment}; load average at start: {' '.join(f'{v:.2f}' for v in os.getloadavg())}",
           flush=True)  # fmt: skip
 
-    # The experiment as the workflow runs it: its file over config/config.yaml.
-    cfg = config.from_dict(overlaid(ROOT / "config/config.yaml", [ROOT / "config" / EXPERIMENTS[args.experiment]]))
-    data = twin_data(cfg, m_pred=0)
-    problem = make_problem(cfg, data)
+    cfg, data, problem = experiment(args.experiment)
     t0 = time.perf_counter()
     start = start_point(args.experiment, cfg, problem, data)
     print(f"start: A0 = {problem.action(*start):.2f}, params {np.round(start[1], 3).tolist()} "
@@ -360,15 +366,15 @@ def main(argv=None):
         record = int(20_000 * sc)
         stats[name], sec, cpu, acc, state = run_depi(problem, settings, start, record)
         n_trans = settings.burnin_sweeps + record
-        # With an integration time the count follows the adapted step (hmc_trajectory): the
-        # recorded transitions' count, also taken for the warm-up's (whose steps adapted).
+        # With an integration time the count follows the adapted step (hmc_trajectory), fixed
+        # while recording; per step: the recording's seconds over its steps (the warm-up's
+        # count varies with its adapting step: on nakl its first half takes about 120 steps
+        # per transition, not 16).
         steps = hmc.leapfrog_steps(settings.hmc_leapfrog, settings.hmc_trajectory, float(state.kernels["hmc"].step[0]))
-        # Per step: the recording's seconds over its steps (the warm-up's count varies with its
-        # adapting step: on nakl its first half takes about 120 steps per transition, not 16).
-        results[name] = row(stats[name], sec, cpu, n_trans * steps, accept=acc, transitions=n_trans,
-                            leapfrog_per_transition=steps, integrator=settings.hmc_integrator,
-                            adapted_step=float(state.kernels["hmc"].step[0]), step="leapfrog",
-                            us_per_leapfrog=1e6 * stats[name]["record_seconds"] / (record * steps))  # fmt: skip
+        results[name] = row(stats[name], sec, cpu, record * steps, step_seconds=stats[name]["record_seconds"],
+                            accept=acc, transitions=n_trans, leapfrog_per_transition=steps,
+                            integrator=settings.hmc_integrator, adapted_step=float(state.kernels["hmc"].step[0]),
+                            step="leapfrog")  # fmt: skip
         print(name, json.dumps(results[name]), flush=True)
         if name == "hmc":
             per = steps
