@@ -51,15 +51,17 @@ from depi import config
 from depi.burnin import seed_by_relaxation
 from depi.ess import ess_bulk
 from depi.experiment import make_problem, twin_data
-from depi.kernels import hmc
+from depi.kernels import banded, hmc
 from depi.relax import relax
 from depi.sampler import SamplerSettings, init_state, sample
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def cell_config(D: int, m: int, leapfrog: int = 0, integrator: str | None = None):
+def cell_config(D: int, m: int, leapfrog: int = 0, integrator: str | None = None, factor_drop: float | None = None):
     raw = config.load(ROOT / "config" / "config.yaml").to_dict()
+    if factor_drop is not None:
+        raw["sampler"]["hmc_factor_drop"] = factor_drop
     if leapfrog:
         raw["sampler"].update(hmc_leapfrog=leapfrog, hmc_trajectory=0.0, hmc_integrator="leapfrog")
     if integrator:
@@ -71,8 +73,8 @@ def cell_config(D: int, m: int, leapfrog: int = 0, integrator: str | None = None
 
 
 def run_cell(D: int, m: int, warmup: int, record: int, seed_max: int, budget: float, leapfrog: int = 0,
-             integrator: str | None = None) -> dict:
-    cfg = cell_config(D, m, leapfrog, integrator)
+             integrator: str | None = None, factor_drop: float | None = None) -> dict:
+    cfg = cell_config(D, m, leapfrog, integrator, factor_drop)
     data = twin_data(cfg, m_pred=0)
     problem = make_problem(cfg, data)
     t0 = time.perf_counter()
@@ -111,6 +113,8 @@ def run_cell(D: int, m: int, warmup: int, record: int, seed_max: int, budget: fl
            "leapfrog_steps": hmc.leapfrog_steps(settings.hmc_leapfrog, settings.hmc_trajectory,
                                                 float(state.kernels["hmc"].step[0])),
            "accept": float(np.nanmean(trace.accept[rec, 0])), "warmup_accept": float(np.nanmean(warm.accept[:, 0])),
+           "factor_offsets_per_row": int(banded.columns(state.kernels["hmc"].band).values.shape[1]),
+           "band_width": int(state.kernels["hmc"].band.shape[1]), "hmc_factor_drop": float(settings.hmc_factor_drop),
            "relax_seconds": relax_s,
            "seeding_seconds_per_relaxation": seeding}  # fmt: skip
     print("cell", json.dumps(out), flush=True)
@@ -163,6 +167,8 @@ def main(argv=None) -> int:
                     help="this many fixed leapfrog steps per transition instead of config.yaml's integration time")
     ap.add_argument("--integrator", choices=("leapfrog", "split"), default=None,
                     help="the HMC integrator (sampler.hmc_integrator; default: config.yaml's, split)")
+    ap.add_argument("--factor-drop", type=float, default=None,
+                    help="hmc_factor_drop instead of config.yaml's (0: the mass matrix's whole band)")
     ap.add_argument("--skip", nargs="*", default=[], metavar="D,m", help="cells not to run (e.g. 200,1280)")
     args = ap.parse_args(argv)
     skip = {tuple(int(v) for v in c.split(",")) for c in args.skip}
@@ -175,7 +181,7 @@ def main(argv=None) -> int:
                 done[(c["D"], c["m"])] = c
                 print(line, flush=True)
     cells = [done.get((D, m)) or run_cell(D, m, args.warmup, args.record, args.seed_max, args.cell_seconds,
-                                          args.leapfrog, args.integrator)
+                                          args.leapfrog, args.integrator, args.factor_drop)
              for m in args.m for D in args.D if (D, m) not in skip]  # fmt: skip
     print(json.dumps({"skipped": sorted(skip)}), flush=True)
     a, b = fit(cells)
@@ -184,7 +190,7 @@ def main(argv=None) -> int:
     print(f"load average at end: {' '.join(f'{v:.2f}' for v in os.getloadavg())}", flush=True)
     # The settings of the cells run here (each cell's own: its "warmup" and "recorded").
     print(json.dumps({"cost_exponent_m": a, "cost_exponent_D": b, "warmup": args.warmup, "record": args.record,
-                      "leapfrog": args.leapfrog, "integrator": args.integrator, "cells_from": str(args.cells_from) if args.cells_from else None,
+                      "leapfrog": args.leapfrog, "integrator": args.integrator, "factor_drop": args.factor_drop, "cells_from": str(args.cells_from) if args.cells_from else None,
                       "cells": cells}))  # fmt: skip
     return 0
 

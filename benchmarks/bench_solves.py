@@ -1,16 +1,22 @@
-"""What the mass matrix's band factor costs per leapfrog step, in float64 and in float32.
+"""What the mass matrix's band factor costs per leapfrog step: in float64, in float32,
+and with the gap of ``hmc_factor_drop``.
 
 On the scaling benchmark's Lorenz96 twin at ``--D`` x ``--m`` (``bench_scaling.cell_config``),
 from the minimum relaxed from the truth:
 
 - the two triangular solves of a leapfrog step (``depi.kernels.banded``) on the
-  Gauss-Newton factor there, its band in float64 and rounded to float32, milliseconds
-  each (the best of ``--reps``), and the bytes of one layout;
+  Gauss-Newton factor there: its whole band in float64 and rounded to float32, and the
+  factor with config.yaml's ``hmc_factor_drop`` (``depi.gauss_newton.factor``: the band's
+  offsets kept, in the dtype the kernel keeps it in), milliseconds each (the best of
+  ``--reps``), and the bytes of one layout;
 - ``--transitions`` HMC transitions of config.yaml's kernel from that minimum (the start
-  of its warm-up, so short steps and many of them), seconds each, once with the band
-  kept in float64 (``depi.gauss_newton.FLOAT32_ENTRIES`` raised past it) and once as the
-  kernel keeps it (float32 above ``FLOAT32_ENTRIES`` entries), with the adapted step and
-  f after them (they agree to about 1e-8: the two mass matrices differ by the rounding).
+  of its warm-up, so short steps and many of them), seconds each: the whole band in
+  float64 (``depi.gauss_newton.FLOAT32_ENTRIES`` raised past it, ``hmc_factor_drop`` 0),
+  the whole band as the kernel keeps it (float32 above ``FLOAT32_ENTRIES`` entries,
+  ``hmc_factor_drop`` 0), and config.yaml's kernel (its ``hmc_factor_drop``), with the
+  adapted step and f after them (the whole-band two agree to about 1e-8: their mass
+  matrices differ by the rounding; the gapped one is another mass matrix, so its chain
+  is another chain).
 
     python benchmarks/bench_solves.py [--D 200] [--m 320] [--transitions 30]
 
@@ -78,25 +84,31 @@ def main(argv=None) -> int:
     r = relax(problem, data.truth[: args.m + 1].copy(), np.asarray(data.params, dtype=float), method="lbfgs",
               gtol=float(cfg.sampler.relax_gtol))  # fmt: skip
     band, border = gauss_newton.gauss_newton_factor(problem, r.path, r.params)
+    drop = float(cfg.sampler.hmc_factor_drop)
+    gapped = gauss_newton.mass_matrix(*gauss_newton.gauss_newton_factor(problem, r.path, r.params, drop=drop))
     v = np.random.default_rng(0).standard_normal(border.shape[0])
     out = {"D": args.D, "m": args.m, "values": border.shape[0], "band_entries": band.size,
-           "float32_entries": gauss_newton.FLOAT32_ENTRIES}  # fmt: skip
-    for dtype in (np.float64, np.float32):
-        b = band.astype(dtype)
+           "float32_entries": gauss_newton.FLOAT32_ENTRIES, "hmc_factor_drop": drop}  # fmt: skip
+    for name, b, bo in (("float64", band, border), ("float32", band.astype(np.float32), border), ("gapped", *gapped)):
         cols, rowb = banded.columns(b), banded.rows_backward(b)
-        name = np.dtype(dtype).name
-        out[f"solve_lower_ms_{name}"] = best_ms(banded.solve_lower, cols, border, v, args.reps)
-        out[f"solve_upper_ms_{name}"] = best_ms(banded.solve_upper, rowb, border, v, args.reps)
-        out[f"layout_mb_{name}"] = cols.nbytes / 1e6
-        print(f"{name}: solve_lower {out[f'solve_lower_ms_{name}']:.2f} ms, solve_upper "
-              f"{out[f'solve_upper_ms_{name}']:.2f} ms, one layout {out[f'layout_mb_{name}']:.1f} MB", flush=True)  # fmt: skip
+        out[f"kept_offsets_{name}"] = [[0, cols.near], [cols.far, b.shape[1] - 1]]
+        out[f"solve_lower_ms_{name}"] = best_ms(banded.solve_lower, cols, bo, v, args.reps)
+        out[f"solve_upper_ms_{name}"] = best_ms(banded.solve_upper, rowb, bo, v, args.reps)
+        out[f"layout_mb_{name}"] = cols.values.nbytes / 1e6
+        print(f"{name} ({cols.values.dtype}, offsets 0..{cols.near} and {cols.far}..{b.shape[1] - 1}): solve_lower "
+              f"{out[f'solve_lower_ms_{name}']:.2f} ms, solve_upper {out[f'solve_upper_ms_{name}']:.2f} ms, one layout "
+              f"{out[f'layout_mb_{name}']:.1f} MB", flush=True)  # fmt: skip
     settings = SamplerSettings(**{**vars(cfg.sampler), "kernel": "hmc", "burnin": "paper", "anneal_sweeps": 0,
                                   "settle_sweeps": 0, "hmc_warmup": 10, "thin": 1, "trace_stride": 100})  # fmt: skip
-    for label, entries in (("float64", band.size), ("default", gauss_newton.FLOAT32_ENTRIES)):
-        out[f"transitions_{label}"] = t = transitions(problem, settings, r.path, r.params, args.transitions, entries)
+    whole = dataclasses.replace(settings, hmc_factor_drop=0.0)
+    for label, entries, s in (("float64", band.size, whole), ("float32", gauss_newton.FLOAT32_ENTRIES, whole),
+                              ("default", gauss_newton.FLOAT32_ENTRIES, settings)):  # fmt: skip
+        out[f"transitions_{label}"] = t = transitions(problem, s, r.path, r.params, args.transitions, entries)
         print(f"{label} ({t['band_dtype']} band): {t['seconds_per_transition']:.3f} s per transition "
               f"(CPU {t['cpu_per_transition']:.3f}), step {t['step']:.6g}, f {t['f']:.10f}", flush=True)  # fmt: skip
-    out["speedup"] = out["transitions_float64"]["seconds_per_transition"] / out["transitions_default"]["seconds_per_transition"]
+    per = {k: out[f"transitions_{k}"]["seconds_per_transition"] for k in ("float64", "float32", "default")}
+    out["speedup"] = per["float64"] / per["default"]
+    out["speedup_over_whole_band"] = per["float32"] / per["default"]
     print(json.dumps(out))
     return 0
 

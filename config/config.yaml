@@ -46,6 +46,7 @@ sampler:
   hmc_target_accept: 0.8
   hmc_trajectory: 2.4  # integration time: ceil(2.4 / eps0) leapfrog steps, however far eps0 adapts (README: Scaling)
   hmc_metric_states: 0  # 0: the mass matrix is the Hessian at the minimum throughout; nakl.yaml: 20 (README: The mass matrix)
+  hmc_factor_drop: 0.01  # the factor leaves out entries below 0.01 between distant components; at D = 20 none (README: The mass matrix)
   hmc_adaptation: dual-averaging  # Stan's rule; windows: the step every hmc_adapt_every transitions (README: The step)
   beta0: 0.01
   # Used by burnin: paper / kernel: metropolis only:

@@ -152,7 +152,8 @@ def hmc_transitions(problem: Problem, beta: float, path, params, rng, step, n: i
     at the start and adapting ``step[0]`` every ``hmc_adapt_every`` (the windowed rule: the
     step carries from rung to rung; nothing recorded)."""
     target = problem.target._replace(Rf=beta * problem.target.Rf)
-    band, border = mass_matrix(*gauss_newton_factor(problem, path, params, beta=beta))
+    band, border = mass_matrix(*gauss_newton_factor(problem, path, params, beta=beta,
+                                                      drop=float(settings.hmc_factor_drop)))
     state = hmc.init(problem, settings)._replace(step=step, band=band, border=border)
     sched = Schedule(0, 1.0, 0, True, settings.hmc_adapt_every, float(settings.adapt_gain),
                      float(settings.hmc_target_accept), False)  # fmt: skip
@@ -172,7 +173,8 @@ def preconditioner(problem: Problem, path, params, settings, rows: int | None = 
     r = relax(head, np.asarray(path)[:rows], params, method=settings.relax_method, gtol=float(settings.relax_gtol))
     where = "" if rows == problem.m + 1 else f" (rows 0..{rows - 1}; the rest is the unobserved tail)"
     log.info("HMC preconditioner: Gauss-Newton Hessian at the nearby minimum A0 = %.2f%s", r.action, where)
-    return (*mass_matrix(*gauss_newton_factor(head, r.path, r.params)), flat(head, r.path, r.params))
+    drop = float(settings.hmc_factor_drop)
+    return (*mass_matrix(*gauss_newton_factor(head, r.path, r.params, drop=drop)), flat(head, r.path, r.params))
 
 
 def flat(problem: Problem, path, params) -> np.ndarray:
@@ -198,12 +200,13 @@ def add_to_metric(problem: Problem, path, params, state, rows: int):
                           metric_centre=centre)  # fmt: skip
 
 
-def averaged_preconditioner(state):
+def averaged_preconditioner(state, problem: Problem, settings):
     """``state`` with its mass matrix made from the warm-up's sum (:func:`add_to_metric`):
     the factor of the average of the Gauss-Newton Hessians at the chain's states, centred
     (the split integrator's z*) at the average of those states, the sums emptied."""
     n = int(state.metric_count[0])
-    band, border = mass_matrix(*factor(state.metric_band / n, state.metric_border / n))
+    band, border = mass_matrix(*factor(state.metric_band / n, state.metric_border / n,
+                                       drop=float(settings.hmc_factor_drop), period=problem.D))  # fmt: skip
     log.info("HMC mass matrix: the Gauss-Newton Hessian averaged over %d states of the warm-up", n)
     return state._replace(band=band, border=border, centre=state.metric_centre / n, metric_band=np.zeros((0, 0)),
                           metric_border=np.zeros((0, 0)), metric_count=np.zeros(1, np.int64),

@@ -11,10 +11,22 @@ factors it (:mod:`depi.kernels.banded`), :func:`solve` applies H^-1, and
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
-from depi.kernels.banded import bordered_cholesky, columns, rows_backward, solve_lower, solve_upper
+from depi.kernels.banded import (
+    band_cholesky,
+    border_cholesky,
+    column_scale,
+    columns,
+    rows_backward,
+    solve_lower,
+    solve_upper,
+)
 from depi.problem import Problem
+
+log = logging.getLogger(__name__)
 
 #: A mass matrix's band factor with more entries than this (N (w + 1); 8 MB in float64,
 #: 16 MB for its two solve layouts, the L3 cache's size here) is kept in float32
@@ -22,10 +34,11 @@ from depi.problem import Problem
 FLOAT32_ENTRIES = 1 << 20
 
 
-def gauss_newton_factor(problem: Problem, path, params, ridge: float = 0.0, beta: float = 1.0):
+def gauss_newton_factor(problem: Problem, path, params, ridge: float = 0.0, beta: float = 1.0, drop: float = 0.0):
     """(band, border): the bordered band Cholesky factor (:mod:`depi.kernels.banded`) of
-    the Gauss-Newton Hessian of A0 at (path, params), with the model weights Rf -> beta Rf."""
-    return factor(*gauss_newton_matrix(problem, path, params, ridge, beta))
+    the Gauss-Newton Hessian of A0 at (path, params), with the model weights Rf -> beta Rf
+    (with ``drop`` > 0, a mass matrix's factor with a gap: :func:`factor`)."""
+    return factor(*gauss_newton_matrix(problem, path, params, ridge, beta), drop=drop, period=problem.D)
 
 
 def gauss_newton_matrix(problem: Problem, path, params, ridge: float = 0.0, beta: float = 1.0):
@@ -44,20 +57,63 @@ def gauss_newton_matrix(problem: Problem, path, params, ridge: float = 0.0, beta
     return band, border
 
 
-def factor(band: np.ndarray, border: np.ndarray):
+def factor(band: np.ndarray, border: np.ndarray, drop: float = 0.0, period: int = 0):
     """(band, border): the factor of the matrix :func:`gauss_newton_matrix` stores (new
-    arrays; the input is left as it is)."""
+    arrays; the input is left as it is).
+
+    With ``drop`` > 0 (a mass matrix: ``hmc_factor_drop``) and ``period`` = D, the band L_A
+    keeps the offsets 0..s and D - s..w alone (:func:`gap`: the smallest s for which every
+    entry left out is below ``drop`` sqrt(L_ii L_jj)), and W and L_S are made from that
+    L_A. In time-major order offset d joins a value to the value d positions before it in
+    its own time row and to the one D - d positions after it in the previous row, so the
+    gap is the entries between components at least s + 1 positions apart within a row;
+    on a model whose components couple locally (Lorenz96) they decay geometrically with
+    that distance. L is then the exact factor of another symmetric positive definite
+    matrix M near the Gauss-Newton Hessian H, every use of the mass matrix is of that M,
+    so HMC stays exact, and the solves cost N (2 s + w - D + 2) instead of N (w + 1).
+    Should the border's Schur complement not be positive definite with the gap, the
+    factor is the whole band's."""
     N = band.shape[0]
-    band, C = band.copy(), border[N:].copy()
-    border = border.copy()  # its last K rows: L_S on return (bordered_cholesky writes them all)
-    try:
-        bordered_cholesky(band, border, C)
-    except ValueError:
-        raise ValueError(
-            "HMC preconditioner: the Gauss-Newton Hessian of A0 is singular here (is some component or parameter "
-            "not constrained by the data and the model?); use kernel: metropolis"
-        ) from None
-    return band, border
+    for cut in (drop > 0.0, False):
+        L, C = band.copy(), border[N:].copy()
+        B = border.copy()  # its last K rows: L_S on return (border_cholesky writes them all)
+        kept = None
+        try:
+            band_cholesky(L)
+            kept = gap(column_scale(L), int(period), float(drop)) if cut else None
+            if kept is not None:
+                L[:, kept[0] + 1 : kept[1]] = 0.0
+            border_cholesky(L, B, C)
+        except ValueError:
+            if kept is not None:
+                log.warning("HMC mass matrix: with the band's offsets %d..%d dropped (hmc_factor_drop %g) the factor "
+                            "is not positive definite; the whole band is kept", kept[0] + 1, kept[1] - 1, drop)  # fmt: skip
+                continue
+            raise ValueError(
+                "HMC preconditioner: the Gauss-Newton Hessian of A0 is singular here (is some component or parameter "
+                "not constrained by the data and the model?); use kernel: metropolis"
+            ) from None
+        if kept is not None:
+            w = band.shape[1] - 1
+            log.info("HMC mass matrix: the factor keeps band offsets 0..%d and %d..%d (entries below %g of their "
+                     "diagonal dropped): %d of %d per row", kept[0], kept[1], w, drop, w + 1 - (kept[1] - kept[0] - 1),
+                     w + 1)  # fmt: skip
+        return L, B
+    raise AssertionError("unreachable")
+
+
+def gap(scale: np.ndarray, D: int, drop: float):
+    """(near, far) = (s, D - s) for the smallest s >= 0 whose gap, the band offsets s + 1 ..
+    D - s - 1 (at most w), has every ``scale`` (:func:`depi.kernels.banded.column_scale`)
+    below ``drop``; None if no s leaves a gap."""
+    w = len(scale) - 1
+    for s in range(D):
+        hi = min(D - s - 1, w)
+        if hi < s + 1:
+            return None
+        if scale[s + 1 : hi + 1].max() < drop:
+            return s, min(D - s, w + 1)
+    return None
 
 
 def mass_matrix(band: np.ndarray, border: np.ndarray):

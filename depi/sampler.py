@@ -240,7 +240,7 @@ def sample(
                     state.kernels[phase.kernel] = add_to_metric(problem, path, params, state.kernels[phase.kernel], rows)
                 if done == refresh:
                     state.kernels[phase.kernel] = kernel.restart_adaptation(
-                        averaged_preconditioner(state.kernels[phase.kernel]))
+                        averaged_preconditioner(state.kernels[phase.kernel], problem, settings))
                     kernel.find_step(problem, settings, path, params, state.kernels[phase.kernel], rng, rows)
             if phase.name == "warm-up" and done == phase.stop:
                 state.kernels[phase.kernel] = kernel.end_adaptation(state.kernels[phase.kernel])

@@ -122,6 +122,14 @@ class SamplerSettings:
         without a warm-up of 4 transitions), evenly spaced in the warm-up's second quarter
         (:func:`metric_points`): the typical set, where the chain is, not the minimum; the
         step goes on adapting to it for the warm-up's second half.
+    hmc_factor_drop : float
+        0: the mass matrix's factor is the whole band. d > 0: the factor leaves out the
+        band's entries between components more than s positions apart within a time row,
+        for the smallest s for which every entry left out is below d times its diagonal
+        scale (:func:`depi.gauss_newton.factor`): on a model whose components couple
+        locally the entries decay with that distance, so the factor grows as N instead
+        of N D, and it is still the exact factor of a mass matrix near the Gauss-Newton
+        Hessian (HMC stays exact). Where no such s exists (small D) the whole band is kept.
     hmc_adaptation : {"dual-averaging", "windows"}
         How the warm-up adapts the leapfrog step towards ``hmc_target_accept``.
         ``dual-averaging``: after every transition, Nesterov dual averaging of the log step
@@ -166,6 +174,7 @@ class SamplerSettings:
     hmc_target_accept: float = 0.8
     hmc_trajectory: float = 0.0
     hmc_metric_states: int = 0
+    hmc_factor_drop: float = 0.0
     hmc_adaptation: str = "windows"
     hmc_integrator: str = "leapfrog"
 
@@ -189,6 +198,8 @@ class SamplerSettings:
             raise ValueError(f"hmc_target_accept: must be in (0, 1), got {self.hmc_target_accept!r}")
         if not (is_number(self.hmc_jitter) and 0.0 <= self.hmc_jitter < 1.0):
             raise ValueError(f"hmc_jitter: must be in [0, 1), got {self.hmc_jitter!r}")
+        if not (is_number(self.hmc_factor_drop) and 0.0 <= self.hmc_factor_drop < 1.0):
+            raise ValueError(f"hmc_factor_drop: must be in [0, 1), got {self.hmc_factor_drop!r}")
         if not (is_number(self.hmc_trajectory) and np.isfinite(self.hmc_trajectory) and self.hmc_trajectory >= 0.0):
             raise ValueError(f"hmc_trajectory: must be a number >= 0, got {self.hmc_trajectory!r}")
         if self.hmc_integrator == "split" and self.hmc_trajectory <= 0.0:

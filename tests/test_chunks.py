@@ -5,6 +5,7 @@ import pytest
 from conftest import random_problem
 
 from depi import gauss_newton, storage
+from depi.kernels import banded
 from depi.sampler import SamplerSettings, Trace, init_state, sample
 from depi.schedule import phases
 
@@ -55,6 +56,18 @@ def test_chunked_run_with_a_float32_factor_is_bit_identical(tmp_path, monkeypatc
                   hmc_trajectory=0.9, hmc_metric_states=20, hmc_adaptation="dual-averaging")  # fmt: skip
     state = check_chunked_run(tmp_path, kernel)
     assert state.kernels["hmc"].band.dtype == np.float32 and state.kernels["hmc"].border.dtype == np.float64
+
+
+def test_chunked_run_with_a_gapped_factor_is_bit_identical(tmp_path):
+    """With hmc_factor_drop the mass matrix's factor leaves out part of its band
+    (depi.gauss_newton.factor), the seeding's, the first and the remade one alike; the
+    checkpoint keeps the band with its gap's zeros, and the chunked run is the whole one
+    bit for bit."""
+    kernel = dict(kernel="hmc", burnin="relax", relax_starts=2, relax_ladder=3, relax_transitions=5, hmc_warmup=450,
+                  hmc_trajectory=0.9, hmc_metric_states=20, hmc_adaptation="dual-averaging", hmc_factor_drop=0.3)  # fmt: skip
+    state = check_chunked_run(tmp_path, kernel)
+    layout = banded.columns(state.kernels["hmc"].band)
+    assert layout.far - layout.near > 1, (layout.near, layout.far)
 
 
 def check_chunked_run(tmp_path, kernel):

@@ -7,6 +7,7 @@ import pytest
 from chains import mcse, mean_z, rms_z, run_chains
 
 from depi import gauss_newton
+from depi.kernels import banded
 from depi.models import get_model
 from depi.problem import Observations, Problem
 from depi.sampler import SamplerSettings
@@ -42,6 +43,10 @@ KERNELS["hmc_split_metric"] = (dict(kernel="hmc", burnin="relax", relax_starts=2
 # The same with the mass matrix's band factor in float32, as a large problem keeps it
 # (depi.gauss_newton.mass_matrix; here forced by FLOAT32_ENTRIES = 0).
 KERNELS["hmc_DA_f32"] = KERNELS["hmc_DA"]
+# The same with the mass matrix's factor leaving out part of its band (hmc_factor_drop,
+# depi.gauss_newton.factor; config.yaml's 0.01 leaves the whole band at D = 12, 0.1 here
+# keeps offsets 0 and 12..17 of 17): another mass matrix, and the chain still exact.
+KERNELS["hmc_DA_gap"] = (dict(KERNELS["hmc_DA"][0], hmc_factor_drop=0.1), 20_000)
 
 
 # The action's weights: one number, or one per component (the paper's R_m(l), R_f(a)),
@@ -59,7 +64,7 @@ WEIGHTS = {"equal": (4.0, 4.0), "per-component": ((4.0, 1.0, 9.0, 2.5), (4.0, 16
 PATTERNS = {"even": (4, 10), "tail": (4, 6), "wide": (12, 10)}
 CASES = [(k, w, "even") for k in ("metropolis", "hmc", "mala") for w in WEIGHTS] + [("hmc", w, "tail") for w in WEIGHTS]
 CASES += [("hmc_T", "per-component", "even"), ("hmc_T", "equal", "tail"), ("hmc_T", "equal", "wide"),
-          ("hmc_DA", "equal", "even"), ("hmc_DA", "equal", "tail"), ("hmc_DA_f32", "equal", "wide"),
+          ("hmc_DA", "equal", "even"), ("hmc_DA", "equal", "tail"), ("hmc_DA_f32", "equal", "wide"), ("hmc_DA_gap", "equal", "wide"),
           ("hmc_split", "per-component", "even"), ("hmc_split", "equal", "tail"),
           ("hmc_split_metric", "per-component", "even"), ("hmc_split_metric", "equal", "wide")]
 
@@ -92,6 +97,9 @@ def sampled(param):
     moments, draws = run_chains(problem, cfg, seeds, record, states)
     if kernel.endswith("_f32"):
         assert all(s.kernels["hmc"].band.dtype == np.float32 for s in states)
+    if kernel.endswith("_gap"):
+        layouts = [banded.columns(s.kernels["hmc"].band) for s in states]
+        assert all(c.far - c.near - 1 >= 6 for c in layouts), [(c.near, c.far) for c in layouts]
     mean, cov = naive.gaussian_posterior(problem)
     return problem, moments, draws, mean, np.sqrt(np.diag(cov)), record
 

@@ -57,12 +57,53 @@ def test_bordered_band_cholesky_matches_dense(N, w, K):
     L32 = dense_from_factor(band32.astype(np.float64), border)
     assert not np.array_equal(L32, L)
     cols32, rowb32 = banded.columns(band32), banded.rows_backward(band32)
-    assert cols32.dtype == rowb32.dtype == np.float32
+    assert cols32.values.dtype == rowb32.values.dtype == np.float32
     lower, upper = v.copy(), v.copy()
     banded.solve_lower(cols32, border, lower)
     banded.solve_upper(rowb32, border, upper)
     np.testing.assert_allclose(lower, np.linalg.solve(L32, v), atol=1e-12)
     np.testing.assert_allclose(upper, np.linalg.solve(L32.T, v), atol=1e-12)
+
+
+@pytest.mark.parametrize("N, w, near, far, K", [(60, 12, 3, 9, 2), (40, 9, 0, 9, 1), (30, 8, 2, 8, 0), (25, 30, 5, 20, 2)])
+def test_a_band_with_a_gap_solves_as_its_dense_factor(N, w, near, far, K):
+    """A factor whose band offsets near + 1 .. far - 1 are zero (depi.gauss_newton.factor
+    with drop): the layouts keep the other offsets alone, and the solves and L^T x are
+    those of the dense factor with the gap's zeros; the border is made from that L_A."""
+    rng = np.random.default_rng(N + w + near)
+    band = 0.3 * rng.normal(size=(N, w + 1))
+    band[:, 0] = 1.0 + rng.random(N)
+    band[:, near + 1 : far] = 0.0
+    for i in range(N):
+        band[i, i + 1 :] = 0.0
+    border = np.zeros((N + K, K))
+    border[:N] = 0.2 * rng.normal(size=(N, K))
+    A = dense_from_factor(band, np.zeros((N + K, K)))[:N, :N]
+    H = np.zeros((N + K, N + K))
+    H[:N, :N] = A @ A.T
+    H[:N, N:] = border[:N]
+    H[N:, :N] = border[:N].T
+    H[N:, N:] = N * np.eye(K)
+    banded.border_cholesky(band, border, H[N:, N:].copy())
+    L = dense_from_factor(band, border)
+    np.testing.assert_allclose(L @ L.T, H, atol=1e-10)  # one matrix, factored exactly
+    cols, rowb = banded.columns(band), banded.rows_backward(band)
+    assert (cols.near, cols.far) == (rowb.near, rowb.far) == (near, far)
+    assert cols.values.shape == rowb.values.shape == (N, w + 1 - (far - near - 1))
+    v = rng.normal(size=N + K)
+    lower, upper, out = v.copy(), v.copy(), np.empty(N + K)
+    banded.solve_lower(cols, border, lower)
+    banded.solve_upper(rowb, border, upper)
+    banded.times_upper(cols, border, v, out)
+    np.testing.assert_allclose(lower, np.linalg.solve(L, v), atol=1e-10)
+    np.testing.assert_allclose(upper, np.linalg.solve(L.T, v), atol=1e-10)
+    np.testing.assert_allclose(out, L.T @ v, atol=1e-10)
+
+
+def test_a_band_without_a_gap_keeps_every_offset():
+    band = np.ones((10, 4))
+    for layout in (banded.columns(band), banded.rows_backward(band)):
+        assert (layout.near, layout.far) == (3, 4) and layout.values.shape == (10, 4)
 
 
 def test_a_large_mass_matrix_keeps_its_band_in_float32(monkeypatch):

@@ -89,6 +89,8 @@ def test_D_too_small():
         (dict(hmc_target_accept=0.0), r"hmc_target_accept: .*0\.0"),
         (dict(hmc_trajectory=-1.0), r"hmc_trajectory: .*-1\.0"),
         (dict(hmc_trajectory=float("inf")), r"hmc_trajectory: .*inf"),
+        (dict(hmc_factor_drop=-0.01), r"hmc_factor_drop: .*-0\.01"),
+        (dict(hmc_factor_drop=1.0), r"hmc_factor_drop: .*1\.0"),
     ],
 )
 def test_bad_settings(kwargs, match):
@@ -219,6 +221,8 @@ def test_integrate_refuses_bad_numbers():
         (dict(initial_step="0.5"), r"initial_step: .*'0.5'"),
         (dict(target_accept=NAN), r"target_accept: .*nan"),
         (dict(hmc_step=INF), r"hmc_step: .*inf"),
+        (dict(hmc_factor_drop=NAN), r"hmc_factor_drop: .*nan"),
+        (dict(hmc_factor_drop=True), r"hmc_factor_drop: .*True"),
         (dict(thin=True), r"thin: .*True"),
         (dict(kernel=["hmc"]), r"kernel: .*\['hmc'\]"),
     ],

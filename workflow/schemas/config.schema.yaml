@@ -207,6 +207,12 @@ properties:
         minimum: 0
         default: 0
         description: "kernels hmc, mala: halfway through the warm-up the mass matrix becomes the Gauss-Newton Hessian averaged over this many states of the chain in the warm-up's second quarter (at most hmc_warmup / 4), the step adapting to it for the second half (nakl.yaml: 20); 0 (config.yaml): the Hessian at the minimum nearest the chain throughout"
+      hmc_factor_drop:
+        type: number
+        minimum: 0
+        exclusiveMaximum: 1
+        default: 0
+        description: "kernels hmc, mala: 0: the mass matrix's factor is the whole band; d > 0 (config.yaml: 0.01): it leaves out the band's entries between components more than s positions apart within a time row, for the smallest s with every entry left out below d of its diagonal scale, so that its solves grow as N and not N D on a model whose components couple locally (the factor of another mass matrix near the Gauss-Newton Hessian: HMC stays exact); where no such s exists (D of 20 or so) the whole band is kept (README: The mass matrix)"
       hmc_adaptation:
         type: string
         default: windows
