@@ -95,7 +95,9 @@ def main(argv=None) -> int:
         out[f"solve_lower_ms_{name}"] = best_ms(banded.solve_lower, cols, bo, v, args.reps)
         out[f"solve_upper_ms_{name}"] = best_ms(banded.solve_upper, rowb, bo, v, args.reps)
         out[f"layout_mb_{name}"] = cols.values.nbytes / 1e6
-        print(f"{name} ({cols.values.dtype}, offsets 0..{cols.near} and {cols.far}..{b.shape[1] - 1}): solve_lower "
+        w = b.shape[1] - 1
+        kept = f"offsets 0..{cols.near} and {cols.far}..{w}" if cols.far <= w else f"offsets 0..{w}"
+        print(f"{name} ({cols.values.dtype}, {kept}): solve_lower "
               f"{out[f'solve_lower_ms_{name}']:.2f} ms, solve_upper {out[f'solve_upper_ms_{name}']:.2f} ms, one layout "
               f"{out[f'layout_mb_{name}']:.1f} MB", flush=True)  # fmt: skip
     settings = SamplerSettings(**{**vars(cfg.sampler), "kernel": "hmc", "burnin": "paper", "anneal_sweeps": 0,

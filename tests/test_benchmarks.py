@@ -113,3 +113,15 @@ def test_the_coordinates_check_names_a_start_on_a_bound():
     proc = run("bench_nakl_coordinates.py", "--check", "--m", "1000")
     assert proc.returncode != 0
     assert "U is infinite at the start" in proc.stderr and "bounds" in proc.stderr, proc.stderr[-2000:]
+
+
+def test_the_solves_benchmark_times_the_gapped_factor_beside_the_whole_band():
+    """At D = 60 config.yaml's hmc_factor_drop leaves a gap in the band (about offsets 25 ..
+    35 of 68); the benchmark times its solves and transitions beside the whole band's."""
+    out = last_json(run("bench_solves.py", "--D", "60", "--m", "20", "--transitions", "2", "--reps", "1"))
+    (_, near), (far, w) = out["kept_offsets_gapped"]
+    assert w == 68 and 0 < near < far - 1 < w, out["kept_offsets_gapped"]
+    assert out["kept_offsets_float64"] == [[0, w], [w + 1, w]]
+    for k in ("float64", "float32", "default"):
+        assert out[f"transitions_{k}"]["seconds_per_transition"] > 0
+    assert out["speedup_over_whole_band"] > 0

@@ -7,9 +7,11 @@ H = L L^T of the Gauss-Newton Hessian
 
     H = J^T diag(Rf_b) J + diag(measurement curvature),   J = dg/dz,
 
-taken at one point during burn-in (:func:`gauss_newton`, :mod:`depi.kernels.banded`),
-one transition is standard HMC with mass matrix H: momentum p ~ N(0, I) in the
-whitened coordinates u = L^T z, ``n_leap`` leapfrog steps
+taken at one point during burn-in (:func:`gauss_newton`, :mod:`depi.kernels.banded`;
+with ``hmc_factor_drop`` the exact factor of a matrix near it, whose band leaves out the
+entries between distant components, :func:`depi.gauss_newton.factor`), one transition
+is standard HMC with mass matrix H: momentum p ~ N(0, I) in the whitened coordinates
+u = L^T z, ``n_leap`` leapfrog steps
 
     p -= (eps/2) L^{-1} dA0/dz;   z += eps L^{-T} p;   p -= (eps/2) L^{-1} dA0/dz,
 
