@@ -115,3 +115,17 @@ def gaussian_posterior(problem, beta=1.0):
     cov = np.linalg.inv(H)
     mean = -cov @ (J.T @ r0)
     return mean, cov
+
+
+def dense_from_factor(band, border):
+    """The dense lower-triangular L of a bordered band factor (depi.kernels.banded's
+    storage: ``band[i, j] = L_A[i, i - j]``, W and L_S in ``border``)."""
+    N, w1 = band.shape
+    K = border.shape[1]
+    L = np.zeros((N + K, N + K))
+    for i in range(N):
+        for j in range(min(w1 - 1, i) + 1):
+            L[i, i - j] = band[i, j]
+    L[N:, :N] = border[:N].T
+    L[N:, N:] = border[N:]
+    return L

@@ -8,21 +8,10 @@ import logging
 import numpy as np
 import pytest
 from conftest import random_problem
+from naive import dense_from_factor
 
 from depi import gauss_newton
 from depi.kernels import banded
-
-
-def dense(band, border):
-    N, w1 = band.shape
-    K = border.shape[1]
-    L = np.zeros((N + K, N + K))
-    for i in range(N):
-        for d in range(min(w1 - 1, i) + 1):
-            L[i, i - d] = band[i, d]
-    L[N:, :N] = border[:N].T
-    L[N:, N:] = border[N:]
-    return L
 
 
 def hessian(H_band, H_border):
@@ -70,7 +59,7 @@ def test_the_gapped_factor_is_exact_for_a_matrix_with_the_hessians_border(wide):
     N = H_band.shape[0]
     H = hessian(H_band, H_border)
     band, border = gauss_newton.factor(H_band, H_border, drop=0.01, period=problem.D)
-    L = dense(band, border)
+    L = dense_from_factor(band, border)
     M = L @ L.T
     np.testing.assert_allclose(M[:N, N:], H[:N, N:], rtol=1e-9, atol=1e-9 * np.abs(H).max())
     np.testing.assert_allclose(M[N:, N:], H[N:, N:], rtol=1e-9)

@@ -6,6 +6,7 @@ number of leapfrog steps an integration time gives."""
 import numpy as np
 import pytest
 from conftest import random_problem
+from naive import dense_from_factor
 
 from depi import gauss_newton
 from depi.burnin import gauss_newton_factor
@@ -14,18 +15,6 @@ from depi.kernels import banded, hmc
 from depi.kernels.common import Schedule
 from depi.relax import relax
 from depi.sampler import SamplerSettings, init_state, sample
-
-
-def dense_from_factor(band, border):
-    N, w1 = band.shape
-    K = border.shape[1]
-    L = np.zeros((N + K, N + K))
-    for i in range(N):
-        for j in range(min(w1 - 1, i) + 1):
-            L[i, i - j] = band[i, j]
-    L[N:, :N] = border[:N].T
-    L[N:, N:] = border[N:]
-    return L
 
 
 @pytest.mark.parametrize("N, w, K", [(50, 7, 2), (30, 1, 1), (20, 19, 3)])
