@@ -73,33 +73,39 @@ def factor(band: np.ndarray, border: np.ndarray, drop: float = 0.0, period: int 
     so HMC stays exact, and the solves cost N (2 s + w - D + 2) instead of N (w + 1).
     Should the border's Schur complement not be positive definite with the gap, the
     factor is the whole band's."""
-    N = band.shape[0]
-    for cut in (drop > 0.0, False):
-        L, C = band.copy(), border[N:].copy()
-        B = border.copy()  # its last K rows: L_S on return (border_cholesky writes them all)
-        kept = None
-        try:
-            band_cholesky(L)
-            kept = gap(column_scale(L), int(period), float(drop)) if cut else None
-            if kept is not None:
-                L[:, kept[0] + 1 : kept[1]] = 0.0
-            border_cholesky(L, B, C)
-        except ValueError:
-            if kept is not None:
+    L = band.copy()
+    try:
+        band_cholesky(L)
+        kept = gap(column_scale(L), int(period), float(drop)) if drop > 0.0 else None
+        if kept is not None:
+            gapped = L.copy()
+            gapped[:, kept[0] + 1 : kept[1]] = 0.0
+            try:
+                B = _border(gapped, border)
+            except ValueError:
                 log.warning("HMC mass matrix: with the band's offsets %d..%d dropped (hmc_factor_drop %g) the factor "
                             "is not positive definite; the whole band is kept", kept[0] + 1, kept[1] - 1, drop)  # fmt: skip
-                continue
-            raise ValueError(
-                "HMC preconditioner: the Gauss-Newton Hessian of A0 is singular here (is some component or parameter "
-                "not constrained by the data and the model?); use kernel: metropolis"
-            ) from None
-        if kept is not None:
-            w = band.shape[1] - 1
-            log.info("HMC mass matrix: the factor keeps band offsets 0..%d and %d..%d (entries below %g of their "
-                     "diagonal dropped): %d of %d per row", kept[0], kept[1], w, drop, w + 1 - (kept[1] - kept[0] - 1),
-                     w + 1)  # fmt: skip
-        return L, B
-    raise AssertionError("unreachable")
+            else:
+                w = band.shape[1] - 1
+                log.info("HMC mass matrix: the factor keeps band offsets 0..%d and %d..%d (entries below %g of their "
+                         "diagonal dropped): %d of %d per row", kept[0], kept[1], w, drop,
+                         w + 1 - (kept[1] - kept[0] - 1), w + 1)  # fmt: skip
+                return gapped, B
+        return L, _border(L, border)
+    except ValueError:
+        raise ValueError(
+            "HMC preconditioner: the Gauss-Newton Hessian of A0 is singular here (is some component or parameter "
+            "not constrained by the data and the model?); use kernel: metropolis"
+        ) from None
+
+
+def _border(L: np.ndarray, border: np.ndarray) -> np.ndarray:
+    """The factored border (W, L_S) for the factored band L (new array; raises ValueError
+    where C - W^T W is not positive definite)."""
+    N = L.shape[0]
+    B = border.copy()  # its last K rows: L_S on return (border_cholesky writes them all)
+    border_cholesky(L, B, border[N:].copy())
+    return B
 
 
 def gap(scale: np.ndarray, D: int, drop: float):
