@@ -73,7 +73,7 @@ def cell_config(D: int, m: int, leapfrog: int = 0, integrator: str | None = None
 
 
 def run_cell(D: int, m: int, warmup: int, record: int, seed_max: int, budget: float, leapfrog: int = 0,
-             integrator: str | None = None, factor_drop: float | None = None) -> dict:
+             integrator: str | None = None, factor_drop: float | None = None, kernel: str = "hmc") -> dict:
     cfg = cell_config(D, m, leapfrog, integrator, factor_drop)
     data = twin_data(cfg, m_pred=0)
     problem = make_problem(cfg, data)
@@ -81,7 +81,7 @@ def run_cell(D: int, m: int, warmup: int, record: int, seed_max: int, budget: fl
     r = relax(problem, data.truth[: m + 1].copy(), np.asarray(data.params, dtype=float), method="lbfgs",
               gtol=float(cfg.sampler.relax_gtol))  # fmt: skip
     relax_s = time.perf_counter() - t0
-    settings = SamplerSettings(**{**vars(cfg.sampler), "kernel": "hmc", "burnin": "paper", "anneal_sweeps": 0,
+    settings = SamplerSettings(**{**vars(cfg.sampler), "kernel": kernel, "burnin": "paper", "anneal_sweeps": 0,
                                   "settle_sweeps": 0, "hmc_warmup": warmup, "thin": 1, "trace_stride": 100})  # fmt: skip
     state = init_state(problem, settings, 0)
     state.path, state.params = r.path.copy(), r.params.copy()
@@ -109,12 +109,13 @@ def run_cell(D: int, m: int, warmup: int, record: int, seed_max: int, budget: fl
            "recorded": record,
            "seconds": wall, "cpu_seconds": cpu, "seconds_per_transition": wall / (warmup + record),
            "ess_worst": worst, "ess_params": float(ess[-problem.K:].min()), "ess_per_s_worst": worst / wall,
-           "cpu_s_per_ess_worst": cpu / worst, "step": float(state.kernels["hmc"].step[0]),
+           "cpu_s_per_ess_worst": cpu / worst, "kernel": kernel, "step": float(state.kernels[kernel].step[0]),
            "leapfrog_steps": hmc.leapfrog_steps(settings.hmc_leapfrog, settings.hmc_trajectory,
-                                                float(state.kernels["hmc"].step[0])),
+                                                float(state.kernels[kernel].step[0])),
            "accept": float(np.nanmean(trace.accept[rec, 0])), "warmup_accept": float(np.nanmean(warm.accept[:, 0])),
-           "factor_offsets_per_row": int(banded.columns(state.kernels["hmc"].band).values.shape[1]),
-           "band_width": int(state.kernels["hmc"].band.shape[1]), "hmc_factor_drop": float(settings.hmc_factor_drop),
+           "factor_offsets_per_row": int(banded.columns(state.kernels[kernel].band).values.shape[1])
+           if kernel == "hmc" else int(state.kernels[kernel].band.shape[1]),
+           "band_width": int(state.kernels[kernel].band.shape[1]), "hmc_factor_drop": float(settings.hmc_factor_drop),
            "relax_seconds": relax_s,
            "seeding_seconds_per_relaxation": seeding}  # fmt: skip
     print("cell", json.dumps(out), flush=True)
@@ -169,6 +170,8 @@ def main(argv=None) -> int:
                     help="the HMC integrator (sampler.hmc_integrator; default: config.yaml's, split)")
     ap.add_argument("--factor-drop", type=float, default=None,
                     help="hmc_factor_drop instead of config.yaml's (0: the mass matrix's whole band)")
+    ap.add_argument("--kernel", choices=("hmc", "blocks"), default="hmc",
+                    help="hmc: config.yaml's kernel; blocks: HMC in time blocks (depi.kernels.blocks, its defaults)")
     ap.add_argument("--skip", nargs="*", default=[], metavar="D,m", help="cells not to run (e.g. 200,1280)")
     args = ap.parse_args(argv)
     skip = {tuple(int(v) for v in c.split(",")) for c in args.skip}
@@ -181,7 +184,7 @@ def main(argv=None) -> int:
                 done[(c["D"], c["m"])] = c
                 print(line, flush=True)
     cells = [done.get((D, m)) or run_cell(D, m, args.warmup, args.record, args.seed_max, args.cell_seconds,
-                                          args.leapfrog, args.integrator, args.factor_drop)
+                                          args.leapfrog, args.integrator, args.factor_drop, args.kernel)
              for m in args.m for D in args.D if (D, m) not in skip]  # fmt: skip
     print(json.dumps({"skipped": sorted(skip)}), flush=True)
     a, b = fit(cells)
@@ -190,7 +193,7 @@ def main(argv=None) -> int:
     print(f"load average at end: {' '.join(f'{v:.2f}' for v in os.getloadavg())}", flush=True)
     # The settings of the cells run here (each cell's own: its "warmup" and "recorded").
     print(json.dumps({"cost_exponent_m": a, "cost_exponent_D": b, "warmup": args.warmup, "record": args.record,
-                      "leapfrog": args.leapfrog, "integrator": args.integrator, "factor_drop": args.factor_drop, "cells_from": str(args.cells_from) if args.cells_from else None,
+                      "leapfrog": args.leapfrog, "integrator": args.integrator, "factor_drop": args.factor_drop, "kernel": args.kernel, "cells_from": str(args.cells_from) if args.cells_from else None,
                       "cells": cells}))  # fmt: skip
     return 0
 

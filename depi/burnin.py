@@ -168,13 +168,22 @@ def preconditioner(problem: Problem, path, params, settings, rows: int | None = 
     (:func:`flat`, the split integrator's centre); with ``rows``, of the problem on the
     path's first rows alone (:meth:`depi.problem.Problem.head`: the head before an
     unobserved tail)."""
+    head, r = nearby_minimum(problem, path, params, settings, rows)
+    drop = float(settings.hmc_factor_drop)
+    return (*mass_matrix(*gauss_newton_factor(head, r.path, r.params, drop=drop)), flat(head, r.path, r.params))
+
+
+def nearby_minimum(problem: Problem, path, params, settings, rows: int | None = None):
+    """(head, r): the problem on the path's first ``rows`` rows (all by default) and the
+    minimum of its A0 nearest to (path, params) (:func:`depi.relax.relax` by
+    ``relax_method``), where a gradient kernel's mass matrix is made."""
     rows = problem.m + 1 if rows is None else int(rows)
     head = problem.head(rows)
     r = relax(head, np.asarray(path)[:rows], params, method=settings.relax_method, gtol=float(settings.relax_gtol))
     where = "" if rows == problem.m + 1 else f" (rows 0..{rows - 1}; the rest is the unobserved tail)"
-    log.info("HMC preconditioner: Gauss-Newton Hessian at the nearby minimum A0 = %.2f%s", r.action, where)
-    drop = float(settings.hmc_factor_drop)
-    return (*mass_matrix(*gauss_newton_factor(head, r.path, r.params, drop=drop)), flat(head, r.path, r.params))
+    log.info("%s preconditioner: Gauss-Newton Hessian at the nearby minimum A0 = %.2f%s", settings.kernel.upper(),
+             r.action, where)  # fmt: skip
+    return head, r
 
 
 def flat(problem: Problem, path, params) -> np.ndarray:

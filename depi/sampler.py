@@ -214,7 +214,8 @@ def sample(
         kernel = KERNELS[phase.kernel]
         if kernel.PRECONDITIONED and state.kernels[phase.kernel].band.size == 0:
             rows = kernel.preconditioned_rows(problem.target)
-            band, border, centre = preconditioner(problem, path, params, settings, rows=rows)
+            build = getattr(kernel, "precondition", preconditioner)  # the kernel's own, or the HMC factor's
+            band, border, centre = build(problem, path, params, settings, rows=rows)
             state.kernels[phase.kernel] = state.kernels[phase.kernel]._replace(band=band, border=border, centre=centre)
         sched = kernel.schedule(settings, phase)
         while done < end:
@@ -239,8 +240,9 @@ def sample(
                 if done in collect:
                     state.kernels[phase.kernel] = add_to_metric(problem, path, params, state.kernels[phase.kernel], rows)
                 if done == refresh:
+                    remake = getattr(kernel, "averaged", averaged_preconditioner)
                     state.kernels[phase.kernel] = kernel.restart_adaptation(
-                        averaged_preconditioner(state.kernels[phase.kernel], problem, settings))
+                        remake(state.kernels[phase.kernel], problem, settings))
                     kernel.find_step(problem, settings, path, params, state.kernels[phase.kernel], rng, rows)
             if phase.name == "warm-up" and done == phase.stop:
                 state.kernels[phase.kernel] = kernel.end_adaptation(state.kernels[phase.kernel])

@@ -88,7 +88,7 @@ class SamplerSettings:
         ``target_accept`` with log-step gain ``adapt_gain``. Frozen afterwards.
     initial_step : float
         Initial proposal standard deviation of every path value and parameter.
-    kernel : {"metropolis", "hmc", "mala"}
+    kernel : {"metropolis", "hmc", "mala", "blocks"}
         The transition kernel after burn-in (:data:`depi.kernels.KERNELS`): the paper's
         single-site Metropolis sweeps, Gauss-Newton-preconditioned HMC
         (:mod:`depi.kernels.hmc`) or MALA (:mod:`depi.kernels.mala`, one leapfrog step,
@@ -147,6 +147,9 @@ class SamplerSettings:
         trajectory leaving a parameter's bounds is rejected, not reflected. MALA, the
         seeding's tempered transitions and a window running past the data (the tail
         kernel) use the leapfrog.
+    blocks_rows, blocks_offsets : int, int
+        Kernel blocks (:mod:`depi.kernels.blocks`): the rows of a time block, and how many
+        evenly spaced shifts of the blocks' boundaries a sweep draws one of.
     """
 
     beta0: float = 0.01
@@ -177,6 +180,8 @@ class SamplerSettings:
     hmc_factor_drop: float = 0.0
     hmc_adaptation: str = "windows"
     hmc_integrator: str = "leapfrog"
+    blocks_rows: int = 80
+    blocks_offsets: int = 4
 
     def __post_init__(self):
         if not isinstance(self.kernel, str) or self.kernel not in KERNELS:
@@ -192,6 +197,14 @@ class SamplerSettings:
         if not isinstance(self.hmc_integrator, str) or self.hmc_integrator not in HMC_INTEGRATORS:
             raise ValueError(f"hmc_integrator: must be one of {list(HMC_INTEGRATORS)}, got {self.hmc_integrator!r}")
         check_int("relax_transitions", self.relax_transitions, 0)
+        check_int("blocks_rows", self.blocks_rows, 1)
+        check_int("blocks_offsets", self.blocks_offsets, 1)
+        if self.blocks_offsets > self.blocks_rows:
+            raise ValueError(f"blocks_offsets: must be at most blocks_rows ({self.blocks_rows}), got "
+                             f"{self.blocks_offsets!r}")  # fmt: skip
+        if self.kernel == "blocks" and self.hmc_adaptation != "dual-averaging":
+            raise ValueError(f"hmc_adaptation: kernel blocks adapts its steps by dual averaging only, set "
+                             f"hmc_adaptation: dual-averaging; got {self.hmc_adaptation!r}")  # fmt: skip
         if not isinstance(self.relax_method, str) or self.relax_method not in RELAX_METHODS:
             raise ValueError(f"relax_method: must be one of {list(RELAX_METHODS)}, got {self.relax_method!r}")
         if not (is_number(self.hmc_target_accept) and 0.0 < self.hmc_target_accept < 1.0):

@@ -35,6 +35,12 @@ KERNELS = [
     # the Gaussian-split integrator, its centre remade with the mass matrix (at 225)
     dict(kernel="hmc", burnin="relax", relax_starts=2, relax_ladder=3, relax_transitions=5, hmc_warmup=450,
          hmc_trajectory=0.9, hmc_metric_states=20, hmc_adaptation="dual-averaging", hmc_integrator="split"),
+    # HMC in time blocks (13 rows in blocks of 4, 3 offsets), after the paper's burn-in and seeded by relaxations
+    # with its Hessian remade from warm-up states
+    dict(kernel="blocks", burnin="paper", anneal_sweeps=200, settle_sweeps=100, hmc_warmup=150,
+         hmc_trajectory=0.9, hmc_adaptation="dual-averaging", blocks_rows=4, blocks_offsets=3),
+    dict(kernel="blocks", burnin="relax", relax_starts=2, relax_ladder=3, relax_transitions=5, hmc_warmup=450,
+         hmc_trajectory=0.9, hmc_metric_states=20, hmc_adaptation="dual-averaging", blocks_rows=4, blocks_offsets=3),
 ]
 
 
@@ -113,12 +119,13 @@ def check_chunked_run(tmp_path, kernel):
         np.testing.assert_array_equal(getattr(chunked_trace, name), getattr(whole_trace, name), err_msg=name)
     assert len(whole_trace.sample_sweep) == len(range(450, total, 7))
     # The recorded sweeps are the configured kernel's: a gradient kernel builds its preconditioner.
-    assert (cfg.kernel == "metropolis") == ("hmc" not in state.kernels and "mala" not in state.kernels)
+    assert (cfg.kernel == "metropolis") == (list(state.kernels) == ["metropolis"])
     if cfg.kernel != "metropolis":
         assert state.kernels[cfg.kernel].band.size > 0
     # The recorded energy and divergence flag: a gradient kernel's H beside every sample (none diverge on this
-    # healthy chain), NaN and False for Metropolis, which has neither.
-    if cfg.kernel == "metropolis":
+    # healthy chain), NaN and False for Metropolis, which has neither, and NaN for the block kernel, whose sweep
+    # has no one Hamiltonian.
+    if cfg.kernel in ("metropolis", "blocks"):
         assert np.isnan(whole_trace.sample_energy).all() and not whole_trace.sample_diverging.any()
     else:
         assert np.isfinite(whole_trace.sample_energy).all() and not whole_trace.sample_diverging.any()

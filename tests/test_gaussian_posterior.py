@@ -47,6 +47,11 @@ KERNELS["hmc_DA_f32"] = KERNELS["hmc_DA"]
 # depi.gauss_newton.factor; config.yaml's 0.01 leaves the whole band at D = 12, 0.1 here
 # keeps offsets 0 and 12..17 of 17): another mass matrix, and the chain still exact.
 KERNELS["hmc_DA_gap"] = (dict(KERNELS["hmc_DA"][0], hmc_factor_drop=0.1), 20_000)
+# HMC in time blocks (depi.kernels.blocks): the 11 rows in blocks of 4 at 2 offsets (3 or 4 blocks, both
+# colours), the parameter drawn given the path; with its Hessian remade from warm-up states too.
+KERNELS["blocks"] = (dict(kernel="blocks", burnin="relax", relax_starts=2, hmc_warmup=1_000, hmc_trajectory=2.4,
+                          hmc_adaptation="dual-averaging", blocks_rows=4, blocks_offsets=2, thin=1), 20_000)
+KERNELS["blocks_metric"] = (dict(KERNELS["blocks"][0], hmc_metric_states=20), 20_000)
 
 
 # The action's weights: one number, or one per component (the paper's R_m(l), R_f(a)),
@@ -66,7 +71,8 @@ CASES = [(k, w, "even") for k in ("metropolis", "hmc", "mala") for w in WEIGHTS]
 CASES += [("hmc_T", "per-component", "even"), ("hmc_T", "equal", "tail"), ("hmc_T", "equal", "wide"),
           ("hmc_DA", "equal", "even"), ("hmc_DA", "equal", "tail"), ("hmc_DA_f32", "equal", "wide"), ("hmc_DA_gap", "equal", "wide"),
           ("hmc_split", "per-component", "even"), ("hmc_split", "equal", "tail"),
-          ("hmc_split_metric", "per-component", "even"), ("hmc_split_metric", "equal", "wide")]
+          ("hmc_split_metric", "per-component", "even"), ("hmc_split_metric", "equal", "wide"),
+          ("blocks", "per-component", "even"), ("blocks", "equal", "tail"), ("blocks_metric", "equal", "wide")]
 
 
 @pytest.fixture(scope="module", params=CASES, ids="-".join)

@@ -91,6 +91,10 @@ def test_D_too_small():
         (dict(hmc_trajectory=float("inf")), r"hmc_trajectory: .*inf"),
         (dict(hmc_factor_drop=-0.01), r"hmc_factor_drop: .*-0\.01"),
         (dict(hmc_factor_drop=1.0), r"hmc_factor_drop: .*1\.0"),
+        (dict(blocks_rows=0), r"blocks_rows: .*0"),
+        (dict(blocks_offsets=0), r"blocks_offsets: .*0"),
+        (dict(blocks_rows=10, blocks_offsets=11), r"blocks_offsets: .*at most blocks_rows \(10\).*11"),
+        (dict(kernel="blocks", hmc_adaptation="windows"), r"hmc_adaptation: kernel blocks .*dual-averaging.*'windows'"),
     ],
 )
 def test_bad_settings(kwargs, match):
@@ -224,6 +228,7 @@ def test_integrate_refuses_bad_numbers():
         (dict(hmc_factor_drop=NAN), r"hmc_factor_drop: .*nan"),
         (dict(hmc_factor_drop=True), r"hmc_factor_drop: .*True"),
         (dict(thin=True), r"thin: .*True"),
+        (dict(blocks_rows=2.5), r"blocks_rows: .*2\.5"),
         (dict(kernel=["hmc"]), r"kernel: .*\['hmc'\]"),
     ],
 )

@@ -17,10 +17,10 @@ page, :mod:`depi.frontpage`); and ``NS_PER_SITE_STEP`` (the cluster runtime esti
 one line in :data:`KERNELS`.
 """
 
-from depi.kernels import action, hmc, mala, metropolis, record, rk4, tail
+from depi.kernels import action, blocks, hmc, mala, metropolis, record, rk4, tail
 
 #: The transition kernels by name (``sampler.kernel`` in the config).
-KERNELS = {k.NAME: k for k in (metropolis, hmc, mala)}
+KERNELS = {k.NAME: k for k in (metropolis, hmc, mala, blocks)}
 
 TEMPLATES = (
     (action, ("fill_cache", "measurement_total", "model_total", "action_parts", "action_gradient",

@@ -78,7 +78,7 @@ from depi.kernels.tail import (
 NAME = "hmc"
 TEMPLATES = ("gauss_newton", "energy_gradient", "hmc_workspace", "reflections", "reflect_drift", "hmc_start",
              "leapfrog_steps", "whitened_gradient", "split_propose", "hmc_propose", "hmc_metropolis", "hmc_metropolis_split", "hmc_alpha", "hmc_diverging",
-             "hmc_commit", "hmc_transition", "hmc_adapt", "hmc_energy", "hmc_run", "hmc_tail_run", "hmc_advance", "hmc_find_step")  # fmt: skip
+             "hmc_commit", "hmc_transition", "dual_average", "hmc_adapt", "hmc_energy", "hmc_run", "hmc_tail_run", "hmc_advance", "hmc_find_step")  # fmt: skip
 PRECONDITIONED = True
 #: Runtime estimate (workflow/rules/common.smk): ns per path value and leapfrog step,
 #: plus ns per band entry (2D per value: the two triangular solves, memory-bound once the
@@ -660,23 +660,29 @@ def hmc_adapt(state, sched, s, accepted, alpha, max_step):
     posterior its acceptance stays high at any step, and the adaptation would grow it
     without bound."""
     if sched.adapt and sched.dual_averaging:
-        d = state.dual
-        if d[0] == 0.0:
-            d[3] = np.log(10.0 * state.step[0])
-        d[0] += 1.0
-        t = d[0]
-        eta = 1.0 / (t + DUAL_T0)
-        d[1] = (1.0 - eta) * d[1] + eta * (sched.target_accept - alpha)
-        x = min(d[3] - np.sqrt(t) / DUAL_GAMMA * d[1], np.log(max_step))
-        w = t**-DUAL_KAPPA
-        d[2] = w * x + (1.0 - w) * d[2]
-        state.step[0] = np.exp(x)
+        dual_average(state.step, state.dual, sched.target_accept, alpha, max_step)
     elif sched.adapt:
         state.accepted[0] += 1 if accepted else 0
         if (s + 1) % sched.adapt_every == 0:
             rate = state.accepted[0] / sched.adapt_every
             state.step[0] = min(state.step[0] * np.exp(sched.adapt_gain * (rate - sched.target_accept)), max_step)
             state.accepted[0] = 0
+
+
+@inline
+def dual_average(step, d, target_accept, alpha, max_step):
+    """One update of dual averaging (:func:`hmc_adapt`) of the step ``step[0]`` with its
+    state ``d`` (t, H-bar, x-bar, mu) on the acceptance probability ``alpha``, in place."""
+    if d[0] == 0.0:
+        d[3] = np.log(10.0 * step[0])
+    d[0] += 1.0
+    t = d[0]
+    eta = 1.0 / (t + DUAL_T0)
+    d[1] = (1.0 - eta) * d[1] + eta * (target_accept - alpha)
+    x = min(d[3] - np.sqrt(t) / DUAL_GAMMA * d[1], np.log(max_step))
+    w = t**-DUAL_KAPPA
+    d[2] = w * x + (1.0 - w) * d[2]
+    step[0] = np.exp(x)
 
 
 @inline

@@ -177,7 +177,7 @@ properties:
         type: integer
         minimum: 0
         default: 1000
-        description: "kernel hmc or mala: transitions at the end of burn-in that adapt the leapfrog step (not recorded)"
+        description: "kernels hmc, mala, blocks: transitions at the end of burn-in that adapt the leapfrog step (not recorded)"
       hmc_leapfrog: {type: integer, minimum: 1, default: 8, description: "leapfrog steps per HMC transition, also the seeding's (MALA's own transitions: 1)"}
       hmc_step:
         type: number
@@ -221,6 +221,16 @@ properties:
         type: string
         default: leapfrog
         description: "kernel hmc: leapfrog (the leapfrog in the mass matrix's metric), or split (the Gaussian-split integrator: the Gaussian of the mass matrix and its centre solved exactly, steps through the rest of A0 only; the step adapts to at most hmc_trajectory, which must be > 0; a trajectory leaving a parameter's bounds is rejected, not reflected; the leapfrog where the window runs past the last observation, in MALA and in the seeding; opt-in: its trajectories diverged where the leapfrog's did not, README: The integrator)"
+      blocks_rows:
+        type: integer
+        minimum: 1
+        default: 80
+        description: "kernel blocks: the rows of a time block; each sweep draws the parameters given the path and then makes one HMC transition of every block given its neighbours, so the leapfrog step depends on the block's size and not the window's (README: Scaling, the time blocks)"
+      blocks_offsets:
+        type: integer
+        minimum: 1
+        default: 4
+        description: "kernel blocks: how many evenly spaced shifts of the blocks' boundaries there are (at most blocks_rows); each sweep draws one, so that no boundary stays put"
   run:
     type: object
     additionalProperties: false

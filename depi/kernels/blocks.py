@@ -1,0 +1,446 @@
+"""Kernel: HMC in time blocks, with the parameters drawn given the path (templates: see
+:mod:`depi._jit`).
+
+Whole-window HMC's leapfrog step must shrink as the window grows (its energy error adds
+up over all N values), so its cost per effective draw grows faster than m (README:
+Scaling). Given its neighbours x(a - 1) and x(b) and the parameters, the path's rows
+[a, b) have a conditional of their own, which only the measurement terms at those rows
+and the residuals g(a - 1) .. g(b - 1) touch. One sweep of this kernel is:
+
+1. the parameters given the path: one HMC transition of p alone, with the mass matrix
+   C, the parameters' block of the Gauss-Newton Hessian (the conditional precision of p
+   given the path; for a model whose F is affine in p, such as Lorenz96 and the linear
+   test model, the exact one), :data:`PARAM_LEAPFROG` leapfrog steps, its step adapted
+   in warm-up by dual averaging;
+2. a partition of the rows 0..m into blocks of ``blocks_rows`` rows, shifted by
+   j ``blocks_rows`` / ``blocks_offsets`` rows for a j drawn at random each sweep (so
+   that no block boundary stays put; a fixed boundary left the values beside it
+   narrower in the prototype, README);
+3. one HMC transition of every block given the rest, the even-numbered blocks first,
+   then the odd-numbered ones. Blocks of one colour are separated by a block of the
+   other, so given it they are conditionally independent: their trajectories run
+   together (one gradient of the whole window per leapfrog step, the other colour's
+   rows held), each block with its own momenta, its own mass matrix (the principal
+   submatrix of the Gauss-Newton Hessian over its rows, band-Cholesky-factored once)
+   and its own Metropolis test on its own energy (the measurement and model terms it
+   touches plus its kinetic energy), which is exactly a sequence of separate HMC
+   transitions of the blocks. Integration time ``hmc_trajectory`` (or ``hmc_leapfrog``
+   steps), the step eps0 drawn in eps0 (1 +- ``hmc_jitter``), one eps0 for every block,
+   adapted in warm-up by dual averaging on the blocks' mean acceptance probability.
+
+The step a block needs depends on its own size, not the window's, so the leapfrog steps
+and the effective draws per sweep stay put as m grows; the work per sweep is two whole-window
+gradients per leapfrog step (each colour's) and the blocks' solves, linear in m.
+
+Kernel state (:class:`State`): the two steps and their dual averaging, and the
+Gauss-Newton Hessian itself (band and border, not factored) at the minimum nearest the
+chain when the kernel's phase starts (or averaged over warm-up states, ``hmc_metric_states``),
+from which every partition's block factors are made when a run starts (:func:`factors`,
+kept for the Hessian's next runs in this process). Fixed after the warm-up, so the
+recorded chain is an exact MCMC method. Parameters stay within their bounds: a parameter
+trajectory leaving them is rejected. Divergence: a block's (or the parameters') energy
+error above :data:`depi.kernels.hmc.MAX_DELTA_H` or not finite.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from typing import NamedTuple
+
+import numpy as np
+
+from depi.kernels import hmc
+from depi.kernels.action import gradient_into
+from depi.kernels.banded import (
+    Layout,
+    band_cholesky,
+    band_solve_lower,
+    band_solve_upper,
+    column_scale,
+    columns,
+    rows_backward,
+)
+from depi.kernels.common import Target
+from depi.kernels.hmc import MAX_DELTA_H, dual_average, leapfrog_steps, schedule
+from depi.kernels.record import record_energy, record_step
+
+__all__ = ["DIMS", "Factors", "NAME", "NS_PER_SITE_STEP", "PRECONDITIONED", "TEMPLATES", "State", "averaged", "describe",
+           "end_adaptation", "factors", "find_step", "init", "precondition", "preconditioned_rows",
+           "restart_adaptation", "run", "schedule", "transition_seconds", "tuning"]
+
+NAME = "blocks"
+TEMPLATES = ("block_target", "lower_solve", "upper_solve", "param_move", "block_move", "blocks_run")
+PRECONDITIONED = True
+#: Runtime estimate: HMC's per value and leapfrog step (two colours per sweep).
+NS_PER_SITE_STEP = hmc.NS_PER_SITE_STEP
+#: The parameters' move: its leapfrog steps (a fixed count, so that its acceptance falls
+#: steadily as its step grows and dual averaging finds the target) and its initial step
+#: (three steps of 0.5 turn a Gaussian whose precision is the mass matrix by about 1.5
+#: radians, nearly the quarter turn that would make an exact draw).
+PARAM_LEAPFROG = 3
+PARAM_STEP = 0.5
+
+
+class State(NamedTuple):
+    """The block kernel's own part of the chain state."""
+
+    step: np.ndarray  # (1,) eps0 of the blocks' leapfrog
+    dual: np.ndarray  # (4,) its dual averaging (t, H-bar, x-bar, mu)
+    pstep: np.ndarray  # (1,) the parameters' leapfrog step
+    pdual: np.ndarray  # (4,) its dual averaging
+    band: np.ndarray  # (N, w + 1) the Gauss-Newton Hessian's lower band, not factored (empty until its phase starts)
+    border: np.ndarray  # (N + K, K) its border: B in the first N rows, C in the last K
+    centre: np.ndarray  # (N + K,) the point it was made at, in the band's order
+    metric_band: np.ndarray  # the warm-up's sums (hmc_metric_states, depi.burnin.add_to_metric)
+    metric_border: np.ndarray
+    metric_count: np.ndarray
+    metric_centre: np.ndarray
+
+
+DIMS = {"step": ("scalar",), "dual": ("dual_averaging",), "pstep": ("scalar",), "pdual": ("dual_averaging",),
+        "band": ("site", "band"), "border": ("site_or_parameter", "parameter"), "centre": ("site_or_parameter",),
+        "metric_band": ("site", "band"), "metric_border": ("site_or_parameter", "parameter"),
+        "metric_count": ("scalar",), "metric_centre": ("site_or_parameter",)}  # fmt: skip
+
+
+def init(problem, settings) -> State:
+    """eps0 = ``hmc_step``, the parameters' step :data:`PARAM_STEP`; the Hessian is made
+    when the kernel's phase starts."""
+    return State(np.full(1, float(settings.hmc_step)), np.zeros(4), np.full(1, PARAM_STEP), np.zeros(4),
+                 np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)),
+                 np.zeros(1, np.int64), np.zeros(0))  # fmt: skip
+
+
+def precondition(problem, path, params, settings, rows=None):
+    """(band, border, centre): the Gauss-Newton Hessian (not factored) at the minimum of
+    A0 nearest the chain, and that minimum in the band's order."""
+    from depi.burnin import flat, nearby_minimum
+    from depi.gauss_newton import gauss_newton_matrix
+
+    head, r = nearby_minimum(problem, path, params, settings, rows)
+    return (*gauss_newton_matrix(head, r.path, r.params), flat(head, r.path, r.params))
+
+
+def averaged(state: State, problem, settings) -> State:
+    """``state`` with its Hessian the average of the warm-up's (``hmc_metric_states``)."""
+    n = int(state.metric_count[0])
+    return state._replace(band=state.metric_band / n, border=state.metric_border / n,
+                          centre=state.metric_centre / n, metric_band=np.zeros((0, 0)),
+                          metric_border=np.zeros((0, 0)), metric_count=np.zeros(1, np.int64),
+                          metric_centre=np.zeros(0))  # fmt: skip
+
+
+def find_step(problem, settings, path, params, state: State, rng, rows: int) -> None:
+    """Nothing: dual averaging starts from ``hmc_step`` (the block's step does not depend
+    on the window's size)."""
+
+
+def end_adaptation(state: State) -> State:
+    """At the warm-up's end: both steps at their dual averaging's averaged value."""
+    step = np.full(1, float(np.exp(state.dual[2]))) if state.dual[0] > 0 else state.step
+    pstep = np.full(1, float(np.exp(state.pdual[2]))) if state.pdual[0] > 0 else state.pstep
+    return state._replace(step=step, pstep=pstep)
+
+
+def restart_adaptation(state: State) -> State:
+    """Dual averaging afresh from the averaged steps (where the Hessian is remade)."""
+    return end_adaptation(state)._replace(dual=np.zeros(4), pdual=np.zeros(4))
+
+
+def tuning(settings, state: State) -> dict:
+    """What the diagnostics check (no energy: a sweep has no one Hamiltonian)."""
+    return {"initial_step": float(settings.hmc_step), "target_accept": float(settings.hmc_target_accept),
+            "step": float(state.step[0]), "energy": None}  # fmt: skip
+
+
+def describe(settings) -> str:
+    """This kernel and its settings in a sentence (the report's front page)."""
+    steps = (f"ceil({settings.hmc_trajectory:g} / eps0) leapfrog steps (integration time {settings.hmc_trajectory:g})"
+             if settings.hmc_trajectory > 0 else f"{settings.hmc_leapfrog} leapfrog steps")
+    return (f"HMC in time blocks: each sweep the parameters given the path (one HMC transition, the Gauss-Newton "
+            f"Hessian's parameter block as its mass matrix), then every block of {settings.blocks_rows} rows given "
+            f"its neighbours (the boundaries shifted by one of {settings.blocks_offsets} offsets drawn at random; "
+            f"the even blocks together, then the odd, each with its own Metropolis test), {steps}, the mass matrix "
+            "the block's part of the Gauss-Newton Hessian at the minimum nearest the chain when the kernel's phase "
+            f"starts; eps0 = {settings.hmc_step:g} initially, drawn in eps0 (1 +- {settings.hmc_jitter:g}), adapted "
+            f"in the warm-up by dual averaging towards acceptance {settings.hmc_target_accept:g}, frozen while "
+            "recording")  # fmt: skip
+
+
+def transition_seconds(settings, sites: int, D: int) -> float:
+    """Runtime estimate of one sweep: two colours of HMC's leapfrog over the window, and
+    the parameters' move (about four gradients)."""
+    return 2.0 * hmc.transition_seconds(settings, sites, D) + 4.0 * sites * NS_PER_SITE_STEP * 1e-9
+
+
+def preconditioned_rows(target) -> int:
+    """The Hessian covers the whole window."""
+    return target.mask.shape[0]
+
+
+def partition_starts(m1: int, rows: int, offsets: int) -> tuple[np.ndarray, np.ndarray]:
+    """(starts, counts): row j of ``starts`` (offsets, at most m1 / rows + 2 + 1) holds the
+    first rows of partition j's blocks and then m1 (its blocks [starts[i], starts[i + 1])),
+    ``counts[j]`` its number of blocks. Partition j's boundaries are at h + i ``rows``
+    for h = j ``rows`` // ``offsets``."""
+    parts = []
+    for j in range(offsets):
+        h = (j * rows) // offsets
+        s = ([0] if h > 0 else []) + list(range(h, m1, rows))
+        parts.append([a for a in s if a < m1] + [m1])
+    width = max(len(p) for p in parts)
+    starts = np.full((offsets, width), m1, np.int64)
+    for j, p in enumerate(parts):
+        starts[j, : len(p)] = p
+    return starts, np.array([len(p) - 1 for p in parts], np.int64)
+
+
+class Factors(NamedTuple):
+    """The block factors of one Hessian (:func:`factors`)."""
+
+    cols: np.ndarray  # (offsets, N, kept offsets) partition j's factor in the forward solve's layout
+    rowb: np.ndarray  # (offsets, N, kept offsets) and in the backward solve's
+    near: int  # the layouts keep the band offsets 0..near and far..w
+    far: int
+    starts: np.ndarray  # (offsets, blocks + 1) int64, :func:`partition_starts`
+    counts: np.ndarray  # (offsets,) int64
+    Lc: np.ndarray  # (K, K) the parameters' block C = Lc Lc^T
+
+
+_FACTORS: dict = {}
+
+
+def factors(state: State, D: int, rows: int, offsets: int, drop: float = 0.0):
+    """:class:`Factors`: per partition (:func:`partition_starts`) the factor of the Hessian's block-diagonal part over its blocks, in the solve layouts
+    of :mod:`depi.kernels.banded` (``cols[j]``, ``rowb[j]``, keeping the band offsets
+    0..near and far..w), and the lower Cholesky factor ``Lc`` of the parameters' block C.
+    With ``drop`` > 0 (``hmc_factor_drop``) every partition's factor leaves out the offsets
+    of :func:`depi.gauss_newton.gap` for the largest scale of any of them (the factor of
+    another positive definite matrix: each block's HMC stays exact). Made once per
+    Hessian and settings in a process (a content hash: the same numbers whichever run
+    made them)."""
+    from depi.gauss_newton import gap
+
+    key = (hashlib.blake2b(state.band.tobytes() + state.border.tobytes(), digest_size=16).digest(),
+           state.band.shape, D, rows, offsets, drop)  # fmt: skip
+    if key in _FACTORS:
+        return _FACTORS[key]
+    band = np.asarray(state.band, dtype=np.float64)
+    N, w1 = band.shape
+    K = state.border.shape[1]
+    m1 = N // D
+    starts, counts = partition_starts(m1, rows, offsets)
+    i = np.arange(N)
+    j = np.arange(w1)
+    valid = j[None, :] <= i[:, None]
+    other = np.where(valid, i[:, None] - j[None, :], 0)
+    Ls = []
+    for p in range(offsets):
+        block = np.searchsorted(starts[p, : counts[p] + 1], i // D, side="right") - 1
+        L = np.where(valid & (block[other] == block[:, None]), band, 0.0)
+        band_cholesky(L)
+        Ls.append(L)
+    kept = gap(np.max([column_scale(L) for L in Ls], axis=0), D, drop) if drop > 0.0 else None
+    if kept is not None:
+        for L in Ls:
+            L[:, kept[0] + 1 : kept[1]] = 0.0
+    lower = [columns(L) for L in Ls]
+    upper = [rows_backward(L) for L in Ls]
+    near, far = lower[0].near, lower[0].far
+    assert all((c.near, c.far) == (near, far) for c in lower + upper)
+    cols = np.stack([c.values for c in lower])
+    rowb = np.stack([c.values for c in upper])
+    Lc = np.linalg.cholesky(state.border[N:]) if K else np.zeros((0, 0))
+    _FACTORS.clear()  # one Hessian at a time: a chain's factors are large
+    _FACTORS[key] = out = Factors(cols, rowb, near, far, starts, counts, Lc)
+    return out
+
+
+def run(kernels, target, settings, sched, path, params, state, rng, s0, n, rec) -> None:
+    """Sweeps s0 .. s0 + n - 1 of one phase, in place."""
+    D = path.shape[1]
+    fac = factors(state, D, int(settings.blocks_rows), int(settings.blocks_offsets), float(settings.hmc_factor_drop))
+    kernels.blocks_run(path, params, state, target, sched, hmc.leapfrog(settings), rng, s0, n, rec, fac)
+
+
+def block_target(target, r0, r1):
+    """``target`` of the rows [r0, r1) alone (its observations and known inputs there):
+    A0 of that sub-window is the terms of A0 those rows touch."""
+    t = target
+    return Target(t.y[r0:r1], t.mask[r0:r1], t.observed, t.reads, t.touch, t.ntouch, t.lo, t.hi, t.Rm, t.Rf, t.wf,
+                  t.u[r0:r1], t.hdt, t.kind, t.order)  # fmt: skip
+
+
+def param_move(path, params, target, Lc, step, rng, work):
+    """One HMC transition of the parameters given the path (mass matrix Lc Lc^T,
+    :data:`PARAM_LEAPFROG` steps of ``step``); in place. Returns (accepted, diverging, alpha)."""
+    Fc, g, dx, dp, gpath, gparams, saved, p, v, pp, pv, psave = work
+    K = params.shape[0]
+    lo, hi = target.lo, target.hi
+    n_leap = PARAM_LEAPFROG
+    eps = step
+    a0 = gradient_into(path, params, target, Fc, g, dx, dp, gpath, gparams)
+    k0 = 0.0
+    for k in range(K):
+        pp[k] = rng.standard_normal()
+        k0 += pp[k] * pp[k]
+        psave[k] = params[k]
+    lower_solve(Lc, gparams, pv)
+    for k in range(K):
+        pp[k] -= 0.5 * eps * pv[k]
+    a1 = a0
+    inside = True
+    for i in range(n_leap):
+        upper_solve(Lc, pp, pv)
+        for k in range(K):
+            params[k] += eps * pv[k]
+            if not lo[k] <= params[k] <= hi[k]:
+                inside = False
+        if not inside:
+            break
+        a1 = gradient_into(path, params, target, Fc, g, dx, dp, gpath, gparams)
+        lower_solve(Lc, gparams, pv)
+        h = eps if i < n_leap - 1 else 0.5 * eps
+        for k in range(K):
+            pp[k] -= h * pv[k]
+    k1 = 0.0
+    for k in range(K):
+        k1 += pp[k] * pp[k]
+    dH = (a1 + 0.5 * k1) - (a0 + 0.5 * k0)
+    accepted = False
+    if inside:
+        u = rng.random()
+        accepted = dH <= 0.0 or u < np.exp(-dH)
+    if not accepted:
+        for k in range(K):
+            params[k] = psave[k]
+    alpha = 0.0 if not inside or not np.isfinite(dH) else (1.0 if dH <= 0.0 else np.exp(-dH))
+    return accepted, inside and not (-np.inf < dH <= MAX_DELTA_H), alpha
+
+
+def lower_solve(Lc, b, x):
+    """x <- Lc^{-1} b (Lc lower triangular, K x K)."""
+    K = b.shape[0]
+    for k in range(K):
+        s = b[k]
+        for j in range(k):
+            s -= Lc[k, j] * x[j]
+        x[k] = s / Lc[k, k]
+
+
+def upper_solve(Lc, b, x):
+    """x <- Lc^{-T} b."""
+    K = b.shape[0]
+    for k in range(K - 1, -1, -1):
+        s = b[k]
+        for j in range(k + 1, K):
+            s -= Lc[j, k] * x[j]
+        x[k] = s / Lc[k, k]
+
+
+def block_move(path, params, target, fac, j, a, b, eps, n_leap, rng, work):
+    """One HMC transition of the rows [a, b) given x(a - 1), x(b) and the parameters
+    (mass matrix: the block's part of partition j's factor in ``fac``, :class:`Factors`);
+    in place. Its potential is A0 of the sub-window
+    [a - 1, b + 1) (clipped to the window): the terms the block touches, and the
+    neighbours' measurement terms, which it does not change. Returns (accepted, diverging,
+    alpha)."""
+    Fc, g, dx, dp, gpath, gparams, saved, p, v, pp, pv, psave = work
+    m1, D = path.shape
+    N = m1 * D
+    order = target.order
+    r0, r1 = max(a - 1, 0), min(b + 1, m1)
+    sub = path[r0:r1]
+    st = block_target(target, r0, r1)
+    r = r1 - r0
+    Fs, gs, gps = Fc[:r], g[: r - 1], gpath[:r]
+    lo, hi = a * D, b * D
+    nv = hi - lo
+    lower = Layout(fac.cols[j, lo:hi], fac.near, fac.far)
+    upper = Layout(fac.rowb[j, N - hi : N - lo], fac.near, fac.far)
+    pb, vb = p[:nv], v[:nv]
+    a0 = gradient_into(sub, params, st, Fs, gs, dx, dp, gps, gparams)
+    k0 = 0.0
+    for j in range(nv):
+        pb[j] = rng.standard_normal()
+        k0 += pb[j] * pb[j]
+    for n in range(a, b):
+        for c in range(D):
+            saved[n - a, c] = path[n, c]
+            vb[(n - a) * D + order[c]] = gps[n - r0, c]
+    band_solve_lower(lower, vb)
+    for j in range(nv):
+        pb[j] -= 0.5 * eps * vb[j]
+    a1 = a0
+    for step in range(n_leap):
+        for j in range(nv):
+            vb[j] = pb[j]
+        band_solve_upper(upper, vb)
+        for n in range(a, b):
+            for c in range(D):
+                path[n, c] += eps * vb[(n - a) * D + order[c]]
+        a1 = gradient_into(sub, params, st, Fs, gs, dx, dp, gps, gparams)
+        for n in range(a, b):
+            for c in range(D):
+                vb[(n - a) * D + order[c]] = gps[n - r0, c]
+        band_solve_lower(lower, vb)
+        h = eps if step < n_leap - 1 else 0.5 * eps
+        for j in range(nv):
+            pb[j] -= h * vb[j]
+    k1 = 0.0
+    for j in range(nv):
+        k1 += pb[j] * pb[j]
+    dH = (a1 + 0.5 * k1) - (a0 + 0.5 * k0)
+    u = rng.random()
+    accepted = dH <= 0.0 or u < np.exp(-dH)  # a NaN dH is rejected
+    if not accepted:
+        for n in range(a, b):
+            for c in range(D):
+                path[n, c] = saved[n - a, c]
+    alpha = 0.0 if not np.isfinite(dH) else (1.0 if dH <= 0.0 else np.exp(-dH))
+    return accepted, not (-np.inf < dH <= MAX_DELTA_H), alpha
+
+
+def blocks_run(path, params, state, target, sched, leap, rng, s0, n_iter, rec, fac):
+    """Sweeps s0 .. s0 + n_iter - 1 (the module doc), recorded, in place."""
+    m1, D = path.shape
+    K = params.shape[0]
+    R = target.reads.shape[1]
+    starts, counts = fac.starts, fac.counts
+    rows = 0
+    for j in range(starts.shape[0]):
+        for i in range(counts[j]):
+            rows = max(rows, starts[j, i + 1] - starts[j, i])
+    work = (np.empty((m1, D)), np.empty((m1 - 1, D)), np.empty(R), np.empty(K), np.empty((m1, D)), np.empty(K),
+            np.empty((rows, D)), np.empty(rows * D), np.empty(rows * D), np.empty(K), np.empty(K), np.empty(K))  # fmt: skip
+    offsets = starts.shape[0]
+    for s in range(s0, s0 + n_iter):
+        diverging = False
+        p_accepted = True
+        if K > 0:
+            p_accepted, p_div, p_alpha = param_move(path, params, target, fac.Lc, state.pstep[0], rng, work)
+            diverging = p_div
+            if sched.adapt and sched.dual_averaging:
+                dual_average(state.pstep, state.pdual, sched.target_accept, p_alpha, np.inf)
+        j = min(int(rng.random() * offsets), offsets - 1)
+        n_leap = leapfrog_steps(leap.n, leap.time, state.step[0])
+        eps = state.step[0] * (1.0 + leap.jitter * (2.0 * rng.random() - 1.0))
+        n_acc, alpha_sum = 0, 0.0
+        for i in range(counts[j]):
+            accepted, d, alpha = block_move(path, params, target, fac, j, starts[j, i], starts[j, i + 1], eps, n_leap,
+                                            rng, work)  # fmt: skip
+            n_acc += 1 if accepted else 0
+            alpha_sum += alpha
+            diverging = diverging or d
+        if sched.adapt and sched.dual_averaging:
+            dual_average(state.step, state.dual, sched.target_accept, alpha_sum / counts[j], np.inf)
+        # acceptance classes: the blocks count for the path's (observed, unobserved), the parameters' move for theirs
+        w = rec.acc_window
+        for c in range(2):
+            w[2 * c] += n_acc
+            w[2 * c + 1] += counts[j]
+        if K > 0:
+            w[4] += 1 if p_accepted else 0
+            w[5] += 1
+        record_energy(rec, s, np.nan, diverging)
+        record_step(rec, s, 1.0, path, params, target, work[0], work[1], False)
