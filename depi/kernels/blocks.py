@@ -16,22 +16,23 @@ and the residuals g(a - 1) .. g(b - 1) touch. One sweep of this kernel is:
    j ``blocks_rows`` / ``blocks_offsets`` rows for a j drawn at random each sweep (so
    that no block boundary stays put; a fixed boundary left the values beside it
    narrower in the prototype, README);
-3. one HMC transition of every block given the rest, the even-numbered blocks first,
-   then the odd-numbered ones. Blocks of one colour are separated by a block of the
-   other, so given it they are conditionally independent: their trajectories run
-   together (one gradient of the whole window per leapfrog step, the other colour's
-   rows held), each block with its own momenta, its own mass matrix (the principal
-   submatrix of the Gauss-Newton Hessian over its rows, band-Cholesky-factored once)
-   and its own Metropolis test on its own energy (the measurement and model terms it
-   touches plus its kinetic energy), which is exactly a sequence of separate HMC
-   transitions of the blocks. Integration time ``hmc_trajectory`` (or ``hmc_leapfrog``
-   steps), the step eps0 drawn in eps0 (1 +- ``hmc_jitter``), one eps0 for every block,
-   adapted in warm-up by dual averaging on the blocks' mean acceptance probability.
+3. one HMC transition of every block given the rest, in turn from the first: its
+   potential is A0 of the sub-window [a - 1, b + 1) alone (:func:`block_target`: the
+   terms the block touches, and its neighbours' measurement terms, constant here), its
+   mass matrix the principal submatrix of the Gauss-Newton Hessian over its rows
+   (band-Cholesky-factored once; with ``hmc_factor_drop``, with the gap of
+   :func:`depi.gauss_newton.factor`), integration time ``hmc_trajectory`` (or
+   ``hmc_leapfrog`` steps), the step eps0 drawn in eps0 (1 +- ``hmc_jitter``) each sweep,
+   one eps0 for every block, adapted in warm-up by dual averaging on the blocks' mean
+   acceptance probability.
 
 The step a block needs depends on its own size, not the window's, so the leapfrog steps
-and the effective draws per sweep stay put as m grows; the work per sweep is two whole-window
-gradients per leapfrog step (each colour's) and the blocks' solves, linear in m.
+and the effective draws per sweep stay put as m grows, and a sweep's work (each block's
+gradients and solves over its own rows, whose factor stays in the cache through its
+trajectory, and the parameters' move's gradients over the window) is linear in m.
 
+Each move is an HMC transition that leaves its own conditional invariant, and the
+partition is drawn independently of the state, so the sweep leaves exp(-A0) invariant.
 Kernel state (:class:`State`): the two steps and their dual averaging, and the
 Gauss-Newton Hessian itself (band and border, not factored) at the minimum nearest the
 chain when the kernel's phase starts (or averaged over warm-up states, ``hmc_metric_states``),
