@@ -15,6 +15,8 @@ the same observed fraction and pattern: components a with a mod 5 in {0, 3} (the
   then ``--record`` recorded transitions, every one kept; fewer where a transition is so
   slow that they would take more than ``--cell-seconds``, at least 200), timed without
   compilation (wall and CPU seconds, mass matrix and warm-up included);
+  (``--kernel blocks``: the time-block kernel, ``depi.kernels.blocks``, with config.yaml's
+  HMC settings and its own defaults, one sweep counted as a transition);
 - the figures: seconds per transition, bulk ESS of the worst path value (arviz) per
   second, and CPU seconds per effective sample of the worst value;
 - the seeding time: one annealed relaxation of the default seeding (``relax_ladder`` x
@@ -51,7 +53,7 @@ from depi import config
 from depi.burnin import seed_by_relaxation
 from depi.ess import ess_bulk
 from depi.experiment import make_problem, twin_data
-from depi.kernels import banded, hmc
+from depi.kernels import banded, blocks, hmc
 from depi.relax import relax
 from depi.sampler import SamplerSettings, init_state, sample
 
@@ -113,13 +115,21 @@ def run_cell(D: int, m: int, warmup: int, record: int, seed_max: int, budget: fl
            "leapfrog_steps": hmc.leapfrog_steps(settings.hmc_leapfrog, settings.hmc_trajectory,
                                                 float(state.kernels[kernel].step[0])),
            "accept": float(np.nanmean(trace.accept[rec, 0])), "warmup_accept": float(np.nanmean(warm.accept[:, 0])),
-           "factor_offsets_per_row": int(banded.columns(state.kernels[kernel].band).values.shape[1])
-           if kernel == "hmc" else int(state.kernels[kernel].band.shape[1]),
+           "factor_offsets_per_row": factor_offsets(problem, settings, state.kernels[kernel]),
            "band_width": int(state.kernels[kernel].band.shape[1]), "hmc_factor_drop": float(settings.hmc_factor_drop),
            "relax_seconds": relax_s,
            "seeding_seconds_per_relaxation": seeding}  # fmt: skip
     print("cell", json.dumps(out), flush=True)
     return out
+
+
+def factor_offsets(problem, settings, kstate) -> int:
+    """The band offsets per row the kernel's factor keeps (of the band's w + 1)."""
+    if settings.kernel == "blocks":
+        fac = blocks.factors(kstate, problem.D, int(settings.blocks_rows), int(settings.blocks_offsets),
+                             float(settings.hmc_factor_drop))  # fmt: skip
+        return int(fac.cols.shape[2])
+    return int(banded.columns(kstate.band).values.shape[1])
 
 
 def fit(cells: list[dict]) -> tuple[float, float]:

@@ -8,16 +8,19 @@ jitted functions, so the model's code is inlined into the sampler (no indirect c
 
 Numba's on-disk cache keys a function by its file and qualified name, not by the
 globals it reads, so each copy is given a qualified name carrying the model's name and
-a hash of the model's source file: a second process finds the compiled kernels in the
-cache, and editing a model file compiles fresh kernels instead of reusing stale ones.
+a hash of the model's source file and of depi's kernel sources: a second process finds the
+compiled kernels in the cache, and editing a model file or a kernel module compiles fresh
+kernels instead of reusing stale ones (Numba itself checks only each function's own file).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import inspect
 import types
 from collections.abc import Iterable, Mapping
+from pathlib import Path
 
 import numba
 
@@ -39,13 +42,33 @@ def inline(func):
 
 
 def source_tag(name: str, module: types.ModuleType) -> str:
-    """A cache tag for a model: its name and a short hash of its module's source."""
+    """A cache tag for a model's kernels: its name and a short hash of its module's source
+    and of depi's kernel sources (:func:`kernel_sources_digest`)."""
     try:
         source = inspect.getsource(module)
     except (OSError, TypeError):
         source = repr(sorted(vars(module)))
-    digest = hashlib.sha256(source.encode()).hexdigest()[:12]
+    digest = hashlib.sha256(source.encode() + kernel_sources_digest()).hexdigest()[:12]
     return f"{name}_{digest}"
+
+
+@functools.cache
+def kernel_sources_digest() -> bytes:
+    """A hash of every module the specialised kernels are compiled from or call
+    (``depi/kernels/*.py``, ``depi/moments.py``, this file). Numba's cache checks only
+    the file a function is defined in, so a kernel whose callees changed in another file
+    (inlined templates, plain jitted helpers) would load its stale compiled copy: with
+    this hash in the tag, any edit to them compiles every model's kernels afresh."""
+    h = hashlib.sha256()
+    for path in kernel_source_files():
+        h.update(path.name.encode() + b"\0" + path.read_bytes())
+    return h.digest()
+
+
+def kernel_source_files() -> list[Path]:
+    """The files :func:`kernel_sources_digest` hashes, sorted."""
+    root = Path(__file__).resolve().parent
+    return sorted([*(root / "kernels").glob("*.py"), root / "moments.py", Path(__file__).resolve()])
 
 
 def specialise(

@@ -69,6 +69,16 @@ def test_the_scaling_benchmark_fits_its_exponents_and_reports_the_cell():
     assert cell["seconds"] > 0
 
 
+def test_scaling_runs_the_block_kernel():
+    """``--kernel blocks``: the cell is the time-block kernel's chain (its own state, two
+    blocks of the 81 rows at most, the factor's kept offsets recorded)."""
+    out = last_json(run("bench_scaling.py", "--kernel", "blocks", "--D", "20", "--m", "80", "--warmup", "20",
+                        "--record", "20", "--seed-max", "0", "--cell-seconds", "0"))  # fmt: skip
+    (cell,) = out["cells"]
+    assert out["kernel"] == cell["kernel"] == "blocks" and cell["recorded"] == 20
+    assert cell["factor_offsets_per_row"] == cell["band_width"] == 29 and cell["leapfrog_steps"] >= 1
+
+
 def test_f_given_the_path_is_narrower_than_its_marginal():
     (row,) = last_json(run("bench_gibbs_f.py", "--cells", "20x80"))["cells"]
     # The paper's window: the Laplace sd of f is the paper's 0.09 (PAPER.md, Figure 2: f = 8.25 +- 0.09).

@@ -41,3 +41,24 @@ def test_one_signature_after_repeated_calls():
     for n in (1, 3, 10):
         sample(problem, cfg, state, n)
     assert len(problem.model.kernels.metropolis_run.signatures) == 1
+
+
+
+def test_the_cache_tag_covers_every_template_module(monkeypatch):
+    """Numba's cache checks only a function's own file, so the specialised kernels' tag
+    hashes every module they are compiled from (depi._jit.kernel_sources_digest): an edit
+    to any template module, or to the moment accumulators they call, compiles afresh."""
+    from pathlib import Path
+
+    from depi import _jit, moments
+    from depi.kernels import TEMPLATES
+    from depi.models import linear
+
+    files = set(_jit.kernel_source_files())
+    for module, _ in TEMPLATES:
+        assert Path(module.__file__).resolve() in files, module.__name__
+    assert Path(moments.__file__).resolve() in files
+    tag = _jit.source_tag("linear", linear)
+    digest = _jit.kernel_sources_digest()
+    monkeypatch.setattr(_jit, "kernel_sources_digest", lambda: digest + b"an edited kernel")
+    assert _jit.source_tag("linear", linear) != tag

@@ -1,6 +1,6 @@
 """Jitted kernels on plain arrays, and the registry of transition kernels.
 
-A transition kernel is one module (``metropolis``, ``hmc``, ``mala``) exposing ``NAME``;
+A transition kernel is one module (``metropolis``, ``hmc``, ``mala``, ``blocks``) exposing ``NAME``;
 ``TEMPLATES``, its template functions (compiled per model by
 :func:`depi._jit.specialise`, reached as ``model.kernels``); ``State``, its own part of
 the chain state (a NamedTuple of arrays) with ``DIMS``, their dimension names in a
@@ -13,8 +13,14 @@ unobserved tail, which it samples in model-error coordinates, :mod:`depi.kernels
 ``tuning(settings, state)``, what the summary's kernel checks read (initial and adapted
 step, acceptance target, energy sums: :func:`depi.diagnostics.kernel_warnings`);
 ``describe(settings)``, the kernel and its settings in a sentence (the report's front
-page, :mod:`depi.frontpage`); and ``NS_PER_SITE_STEP`` (the cluster runtime estimate). Adding a kernel is its module and
-one line in :data:`KERNELS`.
+page, :mod:`depi.frontpage`); and ``NS_PER_SITE_STEP`` (the cluster runtime estimate). A
+preconditioned kernel may bring its own ``precondition(problem, path, params, settings,
+rows)`` (its mass matrix's (band, border, centre) when its phase starts; default: the HMC
+factor, :func:`depi.burnin.preconditioner`) and ``averaged(state, problem, settings)``
+(the matrix remade from the warm-up's sums, ``hmc_metric_states``; default:
+:func:`depi.burnin.averaged_preconditioner`), as ``blocks`` does (it keeps the Hessian
+itself and factors its blocks). Adding a kernel is its module and one line in
+:data:`KERNELS`.
 """
 
 from depi.kernels import action, blocks, hmc, mala, metropolis, record, rk4, tail
