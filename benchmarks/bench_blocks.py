@@ -26,6 +26,11 @@ effective draws per sweep, not seconds; a real kernel would evaluate the block's
 and of the worst path value (depi.ess), the acceptance and the adapted step, then one JSON
 line ``{"cells": [...]}``.
 
+``--engine``: depi's own kernel (``kernel: blocks``, ``depi/kernels/blocks.py``, which
+grew from this prototype: each block's own terms and factor, the parameters by HMC given
+the path) instead of the prototype, through ``bench_ess.run_depi`` from the same start;
+its seconds are real.
+
 ``--check N``: on each cell, also N recorded transitions of depi's default kernel (the
 whole window, config.yaml's HMC, ``bench_ess.run_depi``) from the same start, and every
 value's mean and RMS of the two compared in Monte Carlo standard errors
@@ -33,12 +38,13 @@ value's mean and RMS of the two compared in Monte Carlo standard errors
 spread of the block sampler would show); the exit status is 1 if they disagree.
 
     python benchmarks/bench_blocks.py [--cells 20x80,20x320,20x1280] [--block 80]
-        [--partitions 4] [--warmup 300] [--record 1000] [--check 20000]
+        [--partitions 4] [--warmup 300] [--record 1000] [--check 20000] [--engine] [--seed 0]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -158,12 +164,33 @@ def run_cell(D: int, m: int, L: int, warmup: int, record: int, seed: int = 0, k:
             "problem": problem, "cfg": cfg, "start": start}  # fmt: skip
 
 
+def engine_cell(D: int, m: int, warmup: int, record: int, seed: int = 0) -> dict:
+    """One cell of depi's own block kernel (``kernel: blocks``, depi/kernels/blocks.py: its
+    default blocks of 80 rows at 4 offsets, config.yaml's HMC settings) from the same
+    start as :func:`run_cell`, through ``bench_ess.run_depi``."""
+    import bench_ess
+
+    cfg, problem, r = minimum_from_truth(D, m)
+    start = (r.path.copy(), r.params.copy())
+    settings = dataclasses.replace(bench_ess.default_kernel(cfg), kernel="blocks", hmc_warmup=warmup)
+    stats, seconds, cpu, accept, state = bench_ess.run_depi(problem, settings, start, record, seed=seed)
+    k = state.kernels["blocks"]
+    return {"D": D, "m": m, "block": settings.blocks_rows, "partitions": settings.blocks_offsets, "engine": True,
+            "warmup": warmup, "record": record, "eps": float(k.step[0]),
+            "leapfrog": math.ceil(TRAJECTORY / float(k.step[0])), "acceptance": accept,
+            "ess_f": float(stats["ess"][-1]), "ess_worst": float(np.min(stats["ess"][:-1])),
+            "ess_median": float(np.median(stats["ess"][:-1])), "ess_per_sweep_f": float(stats["ess"][-1]) / record,
+            "ess_per_sweep_worst": float(np.min(stats["ess"][:-1])) / record, "f_mean": float(stats["mean"][-1]),
+            "f_sd": float(stats["rms"][-1]), "seconds": seconds, "cpu_seconds": cpu, "stats": stats,
+            "problem": problem, "cfg": cfg, "start": start}  # fmt: skip
+
+
 def check(row: dict, transitions: int, z: float) -> dict:
     """Means and RMS of every value against depi's default kernel from the same start."""
     import bench_ess
 
     ref, *_ = bench_ess.run_depi(row["problem"], bench_ess.default_kernel(row["cfg"]), row["start"], transitions)
-    blk = bench_ess.ess_and_mcse(*row["draws"])
+    blk = row["stats"] if "stats" in row else bench_ess.ess_and_mcse(*row["draws"])
     z_mean = (blk["mean"] - ref["mean"]) / np.hypot(blk["mcse_mean"], ref["mcse_mean"])
     z_rms = (blk["rms"] - ref["rms"]) / np.hypot(blk["mcse_sd"], ref["mcse_sd"])
     z_wide = (1.05 * blk["rms"] - ref["rms"]) / np.hypot(blk["mcse_sd"], ref["mcse_sd"])
@@ -183,13 +210,21 @@ def main(argv=None) -> int:
     ap.add_argument("--record", type=int, default=1000)
     ap.add_argument("--check", type=int, default=0, help="this many transitions of depi's default kernel to compare with")
     ap.add_argument("--z", type=float, default=4.5)
+    ap.add_argument("--engine", action="store_true",
+                    help="depi's own kernel blocks (depi/kernels/blocks.py, its defaults) instead of the prototype")
+    ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     if args.block < 2 or args.record < 4 or not 2 <= args.partitions <= args.block:
         ap.error(f"need --block >= 2, --record >= 4 and 2 <= --partitions <= --block, got --block {args.block} "
                  f"--record {args.record} --partitions {args.partitions}")  # fmt: skip
     out, status = [], 0
     for c in args.cells.split(","):
-        row = run_cell(*map(int, c.split("x")), args.block, args.warmup, args.record, k=args.partitions)
+        if args.engine:
+            row = engine_cell(*map(int, c.split("x")), args.warmup, args.record, args.seed)
+            row["blocks"] = "depi"
+        else:
+            row = run_cell(*map(int, c.split("x")), args.block, args.warmup, args.record, seed=args.seed,
+                           k=args.partitions)  # fmt: skip
         print(f"D = {row['D']}, m = {row['m']}: {row['blocks']} blocks of {row['block']} rows, eps {row['eps']:.4f} "
               f"({row['leapfrog']} leapfrog steps), acceptance {row['acceptance']:.2f}; ESS per recorded sweep: "
               f"f {row['ess_per_sweep_f']:.3f}, worst value {row['ess_per_sweep_worst']:.3f} (median "
@@ -199,7 +234,7 @@ def main(argv=None) -> int:
             row["check"] = check(row, args.check, args.z)
             print(f"  against depi's default kernel: {json.dumps(row['check'])}", flush=True)
             status = status or int(not row["check"]["agree"])
-        out.append({k: v for k, v in row.items() if k not in ("draws", "problem", "cfg", "start")})
+        out.append({k: v for k, v in row.items() if k not in ("draws", "problem", "cfg", "start", "stats")})
     print(json.dumps({"cells": out}))
     return status
 

@@ -81,7 +81,11 @@ def test_block_factors_are_the_principal_submatrices_factors(hessian):
             for d in range(min(w, i) + 1):
                 Lb[i, i - d] = fac.rowb[j, N - 1 - i, w - d]
         np.testing.assert_array_equal(Lb, L)
-    np.testing.assert_allclose(fac.Lc @ fac.Lc.T, state.border[N:], rtol=1e-12)
+    # the parameters' move: the path's regression on them and their marginal precision (the Schur complement)
+    B, C = state.border[:N], state.border[N:]
+    V = -np.linalg.solve(H, B)
+    np.testing.assert_allclose(fac.V, V, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(fac.Lc @ fac.Lc.T, C - B.T @ np.linalg.solve(H, B), rtol=1e-9)
 
 
 def test_block_factors_with_a_drop_leave_a_gap(hessian):

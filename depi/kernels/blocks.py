@@ -70,7 +70,7 @@ __all__ = ["DIMS", "Factors", "NAME", "NS_PER_SITE_STEP", "PRECONDITIONED", "TEM
            "restart_adaptation", "run", "schedule", "transition_seconds", "tuning"]
 
 NAME = "blocks"
-TEMPLATES = ("block_target", "lower_solve", "upper_solve", "param_move", "block_move", "blocks_run")
+TEMPLATES = ("block_target", "lower_solve", "upper_solve", "along", "param_move", "block_move", "blocks_run")
 PRECONDITIONED = True
 #: Runtime estimate: HMC's per value and leapfrog step (two colours per sweep).
 NS_PER_SITE_STEP = hmc.NS_PER_SITE_STEP
@@ -205,7 +205,8 @@ class Factors(NamedTuple):
     far: int
     starts: np.ndarray  # (offsets, blocks + 1) int64, :func:`partition_starts`
     counts: np.ndarray  # (offsets,) int64
-    Lc: np.ndarray  # (K, K) the parameters' block C = Lc Lc^T
+    V: np.ndarray  # (N, K) the path's regression on the parameters, -A^-1 B (band order)
+    Lc: np.ndarray  # (K, K) the parameters' marginal precision S = C - B^T A^-1 B = Lc Lc^T
 
 
 _FACTORS: dict = {}
@@ -251,9 +252,19 @@ def factors(state: State, D: int, rows: int, offsets: int, drop: float = 0.0):
     assert all((c.near, c.far) == (near, far) for c in lower + upper)
     cols = np.stack([c.values for c in lower])
     rowb = np.stack([c.values for c in upper])
-    Lc = np.linalg.cholesky(state.border[N:]) if K else np.zeros((0, 0))
+    whole = band.copy()
+    band_cholesky(whole)
+    V = np.zeros((N, K))
+    lower_whole, upper_whole = columns(whole), rows_backward(whole)
+    for k in range(K):
+        x = -np.asarray(state.border[:N, k], dtype=np.float64)
+        band_solve_lower(lower_whole, x)
+        band_solve_upper(upper_whole, x)
+        V[:, k] = x
+    S = state.border[N:] + state.border[:N].T @ V
+    Lc = np.linalg.cholesky(0.5 * (S + S.T)) if K else np.zeros((0, 0))
     _FACTORS.clear()  # one Hessian at a time: a chain's factors are large
-    _FACTORS[key] = out = Factors(cols, rowb, near, far, starts, counts, Lc)
+    _FACTORS[key] = out = Factors(cols, rowb, near, far, starts, counts, V, Lc)
     return out
 
 
@@ -272,21 +283,31 @@ def block_target(target, r0, r1):
                   t.u[r0:r1], t.hdt, t.kind, t.order)  # fmt: skip
 
 
-def param_move(path, params, target, Lc, step, rng, work):
-    """One HMC transition of the parameters given the path (mass matrix Lc Lc^T,
-    :data:`PARAM_LEAPFROG` steps of ``step``); in place. Returns (accepted, diverging, alpha)."""
-    Fc, g, dx, dp, gpath, gparams, saved, p, v, pp, pv, psave = work
+def param_move(path, params, target, fac, step, rng, work):
+    """One HMC transition of the parameters p along the path's regression on them: in the
+    coordinates (u, p) with u = path - V p (V = ``fac.V``, :class:`Factors`; a linear map
+    of unit Jacobian), p moves given u, so a step dp moves the path by V dp with it. Mass
+    matrix Lc Lc^T = S (``fac.Lc``), :data:`PARAM_LEAPFROG` steps of ``step``; in place.
+    Returns (accepted, diverging, alpha)."""
+    Fc, g, dx, dp, gpath, gparams, saved, p, v, pp, pv, psave, whole, gd = work
+    m1, D = path.shape
     K = params.shape[0]
+    V, Lc = fac.V, fac.Lc
+    order = target.order
     lo, hi = target.lo, target.hi
     n_leap = PARAM_LEAPFROG
     eps = step
     a0 = gradient_into(path, params, target, Fc, g, dx, dp, gpath, gparams)
+    along(V, gpath, gparams, order, gd)
     k0 = 0.0
     for k in range(K):
         pp[k] = rng.standard_normal()
         k0 += pp[k] * pp[k]
         psave[k] = params[k]
-    lower_solve(Lc, gparams, pv)
+    for n in range(m1):
+        for c in range(D):
+            whole[n, c] = path[n, c]
+    lower_solve(Lc, gd, pv)
     for k in range(K):
         pp[k] -= 0.5 * eps * pv[k]
     a1 = a0
@@ -299,8 +320,16 @@ def param_move(path, params, target, Lc, step, rng, work):
                 inside = False
         if not inside:
             break
+        for n in range(m1):
+            for c in range(D):
+                row = V[n * D + order[c]]
+                s = 0.0
+                for k in range(K):
+                    s += row[k] * pv[k]
+                path[n, c] += eps * s
         a1 = gradient_into(path, params, target, Fc, g, dx, dp, gpath, gparams)
-        lower_solve(Lc, gparams, pv)
+        along(V, gpath, gparams, order, gd)
+        lower_solve(Lc, gd, pv)
         h = eps if i < n_leap - 1 else 0.5 * eps
         for k in range(K):
             pp[k] -= h * pv[k]
@@ -315,8 +344,25 @@ def param_move(path, params, target, Lc, step, rng, work):
     if not accepted:
         for k in range(K):
             params[k] = psave[k]
+        for n in range(m1):
+            for c in range(D):
+                path[n, c] = whole[n, c]
     alpha = 0.0 if not inside or not np.isfinite(dH) else (1.0 if dH <= 0.0 else np.exp(-dH))
     return accepted, inside and not (-np.inf < dH <= MAX_DELTA_H), alpha
+
+
+def along(V, gpath, gparams, order, out):
+    """out <- dA0/dp + V^T dA0/dpath: A0's gradient along the parameters' move (u fixed)."""
+    m1, D = gpath.shape
+    K = out.shape[0]
+    for k in range(K):
+        out[k] = gparams[k]
+    for n in range(m1):
+        for c in range(D):
+            row = V[n * D + order[c]]
+            x = gpath[n, c]
+            for k in range(K):
+                out[k] += row[k] * x
 
 
 def lower_solve(Lc, b, x):
@@ -346,7 +392,7 @@ def block_move(path, params, target, fac, j, a, b, eps, n_leap, rng, work):
     [a - 1, b + 1) (clipped to the window): the terms the block touches, and the
     neighbours' measurement terms, which it does not change. Returns (accepted, diverging,
     alpha)."""
-    Fc, g, dx, dp, gpath, gparams, saved, p, v, pp, pv, psave = work
+    Fc, g, dx, dp, gpath, gparams, saved, p, v, pp, pv, psave, whole, gd = work
     m1, D = path.shape
     N = m1 * D
     order = target.order
@@ -413,13 +459,14 @@ def blocks_run(path, params, state, target, sched, leap, rng, s0, n_iter, rec, f
         for i in range(counts[j]):
             rows = max(rows, starts[j, i + 1] - starts[j, i])
     work = (np.empty((m1, D)), np.empty((m1 - 1, D)), np.empty(R), np.empty(K), np.empty((m1, D)), np.empty(K),
-            np.empty((rows, D)), np.empty(rows * D), np.empty(rows * D), np.empty(K), np.empty(K), np.empty(K))  # fmt: skip
+            np.empty((rows, D)), np.empty(rows * D), np.empty(rows * D), np.empty(K), np.empty(K), np.empty(K),
+            np.empty((m1, D)), np.empty(K))  # fmt: skip
     offsets = starts.shape[0]
     for s in range(s0, s0 + n_iter):
         diverging = False
         p_accepted = True
         if K > 0:
-            p_accepted, p_div, p_alpha = param_move(path, params, target, fac.Lc, state.pstep[0], rng, work)
+            p_accepted, p_div, p_alpha = param_move(path, params, target, fac, state.pstep[0], rng, work)
             diverging = p_div
             if sched.adapt and sched.dual_averaging:
                 dual_average(state.pstep, state.pdual, sched.target_accept, p_alpha, np.inf)
