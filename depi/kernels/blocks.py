@@ -1,4 +1,4 @@
-"""Kernel: HMC in time blocks, with the parameters drawn given the path (templates: see
+"""Kernel: HMC in time blocks, and the parameters with the path carried along (templates: see
 :mod:`depi._jit`).
 
 Whole-window HMC's leapfrog step must shrink as the window grows (its energy error adds
@@ -7,11 +7,14 @@ Scaling). Given its neighbours x(a - 1) and x(b) and the parameters, the path's 
 [a, b) have a conditional of their own, which only the measurement terms at those rows
 and the residuals g(a - 1) .. g(b - 1) touch. One sweep of this kernel is:
 
-1. the parameters given the path: one HMC transition of p alone, with the mass matrix
-   C, the parameters' block of the Gauss-Newton Hessian (the conditional precision of p
-   given the path; for a model whose F is affine in p, such as Lorenz96 and the linear
-   test model, the exact one), :data:`PARAM_LEAPFROG` leapfrog steps, its step adapted
-   in warm-up by dual averaging;
+1. the parameters with the path carried along: in the coordinates (u, p), u = path - V p
+   with V = -A^-1 B the path's regression on p in the Gauss-Newton Hessian [[A, B],
+   [B^T, C]] (a linear map of unit Jacobian), one HMC transition of p given u
+   (:func:`param_move`: a step dp moves the path by V dp), with the marginal precision
+   S = C - B^T A^-1 B as its mass matrix, :data:`PARAM_LEAPFROG` leapfrog steps, its step
+   adapted in warm-up by dual averaging. On a Gaussian posterior u and p are independent,
+   so p mixes as if the path were integrated out; drawing p given the path instead (the
+   prototype) left Lorenz96's f with a lag-1 autocorrelation of 0.6-0.7;
 2. a partition of the rows 0..m into blocks of ``blocks_rows`` rows, shifted by
    j ``blocks_rows`` / ``blocks_offsets`` rows for a j drawn at random each sweep (so
    that no block boundary stays put; a fixed boundary left the values beside it
@@ -158,8 +161,9 @@ def describe(settings) -> str:
     """This kernel and its settings in a sentence (the report's front page)."""
     steps = (f"ceil({settings.hmc_trajectory:g} / eps0) leapfrog steps (integration time {settings.hmc_trajectory:g})"
              if settings.hmc_trajectory > 0 else f"{settings.hmc_leapfrog} leapfrog steps")
-    return (f"HMC in time blocks: each sweep the parameters given the path (one HMC transition, the Gauss-Newton "
-            f"Hessian's parameter block as its mass matrix), then every block of {settings.blocks_rows} rows given "
+    return (f"HMC in time blocks: each sweep the parameters with the path carried along its regression on them "
+            f"(one HMC transition, the Gauss-Newton Hessian's marginal precision of the parameters as its mass "
+            f"matrix), then every block of {settings.blocks_rows} rows given "
             f"its neighbours (the boundaries shifted by one of {settings.blocks_offsets} offsets drawn at random; "
             f"the even blocks together, then the odd, each with its own Metropolis test), {steps}, the mass matrix "
             "the block's part of the Gauss-Newton Hessian at the minimum nearest the chain when the kernel's phase "
