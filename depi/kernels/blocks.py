@@ -223,12 +223,17 @@ def factors(state: State, D: int, rows: int, offsets: int, drop: float = 0.0):
     With ``drop`` > 0 (``hmc_factor_drop``) every partition's factor leaves out the offsets
     of :func:`depi.gauss_newton.gap` for the largest scale of any of them (the factor of
     another positive definite matrix: each block's HMC stays exact). Made once per
-    Hessian and settings in a process (a content hash: the same numbers whichever run
-    made them)."""
+    Hessian and settings in a process (keyed by a hash of its content, so the same numbers
+    whichever run made them)."""
     from depi.gauss_newton import gap
 
-    key = (hashlib.blake2b(state.band.tobytes() + state.border.tobytes(), digest_size=16).digest(),
-           state.band.shape, D, rows, offsets, drop)  # fmt: skip
+    # The key hashes the border and about a thousand of the band's rows, spread over it: the
+    # whole band would cost 0.5 s per run call at D = 200, m = 1,280 (428 MB), where a call
+    # is a sweep or two. A Hessian is remade from other states everywhere at once, so
+    # those rows tell one from another.
+    rows_hashed = state.band[:: max(1, state.band.shape[0] // 1024)]
+    key = (hashlib.blake2b(np.ascontiguousarray(rows_hashed).tobytes() + state.border.tobytes(),
+                           digest_size=16).digest(), state.band.shape, D, rows, offsets, drop)  # fmt: skip
     if key in _FACTORS:
         return _FACTORS[key]
     band = np.asarray(state.band, dtype=np.float64)
