@@ -201,22 +201,22 @@ properties:
         type: number
         minimum: 0
         default: 0
-        description: "kernel hmc: the integration time of a transition; its leapfrog steps are ceil(hmc_trajectory / eps0) for the adapted step eps0, at most 1024 (config.yaml: 2.4, i.e. 12 steps of 0.2); 0: hmc_leapfrog steps"
+        description: "kernels hmc, blocks (each block's transition): the integration time of a transition; its leapfrog steps are ceil(hmc_trajectory / eps0) for the adapted step eps0, at most 1024 (config.yaml: 2.4, i.e. 12 steps of 0.2); 0: hmc_leapfrog steps"
       hmc_metric_states:
         type: integer
         minimum: 0
         default: 0
-        description: "kernels hmc, mala: halfway through the warm-up the mass matrix becomes the Gauss-Newton Hessian averaged over this many states of the chain in the warm-up's second quarter (at most hmc_warmup / 4), the step adapting to it for the second half (nakl.yaml: 20); 0 (config.yaml): the Hessian at the minimum nearest the chain throughout"
+        description: "kernels hmc, mala, blocks: halfway through the warm-up the mass matrix becomes the Gauss-Newton Hessian averaged over this many states of the chain in the warm-up's second quarter (at most hmc_warmup / 4), the step adapting to it for the second half (nakl.yaml: 20); 0 (config.yaml): the Hessian at the minimum nearest the chain throughout"
       hmc_factor_drop:
         type: number
         minimum: 0
         exclusiveMaximum: 1
         default: 0
-        description: "kernels hmc, mala: 0: the mass matrix's factor is the whole band; d > 0 (config.yaml: 0.01): it leaves out the band's entries between components more than s positions apart within a time row, for the smallest s with every entry left out below d of its diagonal scale, so that its solves grow as N and not N D on a model whose components couple locally (the factor of another mass matrix near the Gauss-Newton Hessian: HMC stays exact); where no such s exists (D of 20 or so) the whole band is kept (README: The mass matrix)"
+        description: "kernels hmc, mala, blocks: 0: the mass matrix's factor is the whole band; d > 0 (config.yaml: 0.01): it leaves out the band's entries between components more than s positions apart within a time row, for the smallest s with every entry left out below d of its diagonal scale, so that its solves grow as N and not N D on a model whose components couple locally (the factor of another mass matrix near the Gauss-Newton Hessian: HMC stays exact); where no such s exists (D of 20 or so) the whole band is kept (README: The mass matrix)"
       hmc_adaptation:
         type: string
         default: windows
-        description: "kernels hmc, mala: how the warm-up adapts the leapfrog step towards hmc_target_accept; dual-averaging: after every transition, Nesterov dual averaging of the log step on the acceptance probability (Stan's rule), the recording taking the averaged step, restarted where hmc_metric_states remakes the mass matrix; windows: every hmc_adapt_every transitions the step times exp(adapt_gain (rate - target)), the recording taking the last window's step (the seeding's tempered transitions always use windows)"
+        description: "kernels hmc, mala, blocks (dual-averaging only): how the warm-up adapts the leapfrog step towards hmc_target_accept; dual-averaging: after every transition, Nesterov dual averaging of the log step on the acceptance probability (Stan's rule), the recording taking the averaged step, restarted where hmc_metric_states remakes the mass matrix; windows: every hmc_adapt_every transitions the step times exp(adapt_gain (rate - target)), the recording taking the last window's step (the seeding's tempered transitions always use windows)"
       hmc_integrator:
         type: string
         default: leapfrog
