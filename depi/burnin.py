@@ -173,6 +173,14 @@ def preconditioner(problem: Problem, path, params, settings, rows: int | None = 
     return (*mass_matrix(*gauss_newton_factor(head, r.path, r.params, drop=drop)), flat(head, r.path, r.params))
 
 
+def hessian_preconditioner(problem: Problem, path, params, settings, rows: int | None = None):
+    """(band, border, centre) as :func:`preconditioner`, but the Gauss-Newton Hessian itself
+    (:func:`depi.gauss_newton.gauss_newton_matrix` storage, not factored): for a kernel
+    that factors parts of it (``MASS_MATRIX = "hessian"``: :mod:`depi.kernels.blocks`)."""
+    head, r = nearby_minimum(problem, path, params, settings, rows)
+    return (*gauss_newton_matrix(head, r.path, r.params), flat(head, r.path, r.params))
+
+
 def nearby_minimum(problem: Problem, path, params, settings, rows: int | None = None):
     """(head, r): the problem on the path's first ``rows`` rows (all by default) and the
     minimum of its A0 nearest to (path, params) (:func:`depi.relax.relax` by
@@ -218,5 +226,17 @@ def averaged_preconditioner(state, problem: Problem, settings):
                                        drop=float(settings.hmc_factor_drop), period=problem.D))  # fmt: skip
     log.info("HMC mass matrix: the Gauss-Newton Hessian averaged over %d states of the warm-up", n)
     return state._replace(band=band, border=border, centre=state.metric_centre / n, metric_band=np.zeros((0, 0)),
+                          metric_border=np.zeros((0, 0)), metric_count=np.zeros(1, np.int64),
+                          metric_centre=np.zeros(0))  # fmt: skip
+
+
+def averaged_hessian(state, problem: Problem, settings):
+    """:func:`averaged_preconditioner` for a kernel that keeps the Hessian itself: the
+    average of the warm-up's Gauss-Newton Hessians, not factored."""
+    n = int(state.metric_count[0])
+    log.info("%s mass matrix: the Gauss-Newton Hessian averaged over %d states of the warm-up",
+             settings.kernel.upper(), n)  # fmt: skip
+    return state._replace(band=state.metric_band / n, border=state.metric_border / n,
+                          centre=state.metric_centre / n, metric_band=np.zeros((0, 0)),
                           metric_border=np.zeros((0, 0)), metric_count=np.zeros(1, np.int64),
                           metric_centre=np.zeros(0))  # fmt: skip

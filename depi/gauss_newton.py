@@ -20,6 +20,7 @@ from depi.kernels.banded import (
     border_cholesky,
     column_scale,
     columns,
+    gap,
     rows_backward,
     solve_lower,
     solve_upper,
@@ -106,20 +107,6 @@ def _border(L: np.ndarray, border: np.ndarray) -> np.ndarray:
     B = border.copy()  # its last K rows: L_S on return (border_cholesky writes them all)
     border_cholesky(L, B, border[N:].copy())
     return B
-
-
-def gap(scale: np.ndarray, D: int, drop: float):
-    """(near, far) = (s, D - s) for the smallest s >= 0 whose gap, the band offsets s + 1 ..
-    D - s - 1 (at most w), has every ``scale`` (:func:`depi.kernels.banded.column_scale`)
-    below ``drop``; None if no s leaves a gap."""
-    w = len(scale) - 1
-    for s in range(D):
-        hi = min(D - s - 1, w)
-        if hi < s + 1:
-            return None
-        if scale[s + 1 : hi + 1].max() < drop:
-            return s, min(D - s, w + 1)
-    return None
 
 
 def mass_matrix(band: np.ndarray, border: np.ndarray):

@@ -23,7 +23,15 @@ from typing import NamedTuple
 
 import numpy as np
 
-from depi.burnin import Seeding, add_to_metric, averaged_preconditioner, preconditioner, seed_by_relaxation
+from depi.burnin import (
+    Seeding,
+    add_to_metric,
+    averaged_hessian,
+    averaged_preconditioner,
+    hessian_preconditioner,
+    preconditioner,
+    seed_by_relaxation,
+)
 from depi.kernels import KERNELS
 from depi.kernels.record import Recorder
 from depi.moments import Moments
@@ -31,6 +39,12 @@ from depi.problem import Problem, random_start
 from depi.schedule import SamplerSettings, check_int, metric_points, phases
 
 __all__ = ["ChainState", "Progress", "SamplerSettings", "Trace", "init_state", "sample"]
+
+
+#: A preconditioned kernel's ``MASS_MATRIX``: what is built when its phase starts, and what
+#: the warm-up's average (``hmc_metric_states``) makes of its sums.
+MASS_MATRICES = {"factor": (preconditioner, averaged_preconditioner),
+                 "hessian": (hessian_preconditioner, averaged_hessian)}  # fmt: skip
 
 
 @dataclass
@@ -214,7 +228,7 @@ def sample(
         kernel = KERNELS[phase.kernel]
         if kernel.PRECONDITIONED and state.kernels[phase.kernel].band.size == 0:
             rows = kernel.preconditioned_rows(problem.target)
-            build = getattr(kernel, "precondition", preconditioner)  # the kernel's own, or the HMC factor's
+            build = MASS_MATRICES[kernel.MASS_MATRIX][0]
             band, border, centre = build(problem, path, params, settings, rows=rows)
             state.kernels[phase.kernel] = state.kernels[phase.kernel]._replace(band=band, border=border, centre=centre)
         sched = kernel.schedule(settings, phase)
@@ -240,7 +254,7 @@ def sample(
                 if done in collect:
                     state.kernels[phase.kernel] = add_to_metric(problem, path, params, state.kernels[phase.kernel], rows)
                 if done == refresh:
-                    remake = getattr(kernel, "averaged", averaged_preconditioner)
+                    remake = MASS_MATRICES[kernel.MASS_MATRIX][1]
                     state.kernels[phase.kernel] = kernel.restart_adaptation(
                         remake(state.kernels[phase.kernel], problem, settings))
                     kernel.find_step(problem, settings, path, params, state.kernels[phase.kernel], rng, rows)

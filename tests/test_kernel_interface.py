@@ -8,6 +8,7 @@ import numba
 from depi import _jit
 from depi.kernels import KERNELS, TEMPLATES, banded, common
 from depi.moments import accumulate
+from depi.sampler import MASS_MATRICES
 
 MAX_ARGS = 12
 
@@ -19,6 +20,7 @@ def test_every_kernel_is_registered_with_its_interface():
         assert all(callable(getattr(k, f)) for f in ("init", "schedule", "run", "tuning", "describe",
                                                      "transition_seconds")), name
         assert not k.PRECONDITIONED or callable(k.preconditioned_rows), name
+        assert not k.PRECONDITIONED or k.MASS_MATRIX in MASS_MATRICES, name  # what the sampler builds for it
 
 
 def test_no_jitted_function_takes_more_than_12_arguments():

@@ -14,12 +14,11 @@ unobserved tail, which it samples in model-error coordinates, :mod:`depi.kernels
 step, acceptance target, energy sums: :func:`depi.diagnostics.kernel_warnings`);
 ``describe(settings)``, the kernel and its settings in a sentence (the report's front
 page, :mod:`depi.frontpage`); and ``NS_PER_SITE_STEP`` (the cluster runtime estimate). A
-preconditioned kernel may bring its own ``precondition(problem, path, params, settings,
-rows)`` (its mass matrix's (band, border, centre) when its phase starts; default: the HMC
-factor, :func:`depi.burnin.preconditioner`) and ``averaged(state, problem, settings)``
-(the matrix remade from the warm-up's sums, ``hmc_metric_states``; default:
-:func:`depi.burnin.averaged_preconditioner`), as ``blocks`` does (it keeps the Hessian
-itself and factors its blocks). Adding a kernel is its module and one line in
+preconditioned kernel also says in ``MASS_MATRIX`` what the sampler builds when its phase
+starts: ``"factor"``, the HMC mass matrix's factor (:func:`depi.burnin.preconditioner`,
+remade from the warm-up's sums by :func:`depi.burnin.averaged_preconditioner`), or
+``"hessian"``, the Gauss-Newton Hessian itself (:func:`depi.burnin.hessian_preconditioner`,
+:func:`depi.burnin.averaged_hessian`), which ``blocks`` factors block by block. Adding a kernel is its module and one line in
 :data:`KERNELS`.
 """
 

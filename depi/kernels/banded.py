@@ -134,6 +134,20 @@ def column_scale(band):
     return out
 
 
+def gap(scale: np.ndarray, D: int, drop: float):
+    """(near, far) = (s, D - s) for the smallest s >= 0 whose gap, the band offsets s + 1 ..
+    D - s - 1 (at most w), has every ``scale`` (:func:`column_scale`)
+    below ``drop``; None if no s leaves a gap."""
+    w = len(scale) - 1
+    for s in range(D):
+        hi = min(D - s - 1, w)
+        if hi < s + 1:
+            return None
+        if scale[s + 1 : hi + 1].max() < drop:
+            return s, min(D - s, w + 1)
+    return None
+
+
 @jit
 def columns(band):
     """The factor's column layout, for the forward solve: ``cols[j, t] = L_A[j + d, j]``

@@ -62,19 +62,23 @@ from depi.kernels.banded import (
     band_solve_upper,
     column_scale,
     columns,
+    gap,
     rows_backward,
 )
 from depi.kernels.common import Target
 from depi.kernels.hmc import MAX_DELTA_H, dual_average, leapfrog_steps, schedule
 from depi.kernels.record import record_energy, record_step
 
-__all__ = ["DIMS", "Factors", "NAME", "NS_PER_SITE_STEP", "PRECONDITIONED", "TEMPLATES", "State", "averaged", "describe",
-           "end_adaptation", "factors", "find_step", "init", "precondition", "preconditioned_rows",
-           "restart_adaptation", "run", "schedule", "transition_seconds", "tuning"]
+__all__ = ["DIMS", "Factors", "MASS_MATRIX", "NAME", "NS_PER_SITE_STEP", "PRECONDITIONED", "TEMPLATES", "State",
+           "describe", "end_adaptation", "factors", "find_step", "init", "preconditioned_rows", "restart_adaptation",
+           "run", "schedule", "transition_seconds", "tuning"]
 
 NAME = "blocks"
 TEMPLATES = ("block_target", "lower_solve", "upper_solve", "along", "param_move", "block_move", "blocks_run")
 PRECONDITIONED = True
+#: What the sampler builds when the kernel's phase starts: the Gauss-Newton Hessian itself
+#: (:func:`depi.burnin.hessian_preconditioner`), whose blocks :func:`factors` factors.
+MASS_MATRIX = "hessian"
 #: Runtime estimate: HMC's per value and leapfrog step (two colours per sweep).
 NS_PER_SITE_STEP = hmc.NS_PER_SITE_STEP
 #: The parameters' move: its leapfrog steps (a fixed count, so that its acceptance falls
@@ -113,25 +117,6 @@ def init(problem, settings) -> State:
     return State(np.full(1, float(settings.hmc_step)), np.zeros(4), np.full(1, PARAM_STEP), np.zeros(4),
                  np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)),
                  np.zeros(1, np.int64), np.zeros(0))  # fmt: skip
-
-
-def precondition(problem, path, params, settings, rows=None):
-    """(band, border, centre): the Gauss-Newton Hessian (not factored) at the minimum of
-    A0 nearest the chain, and that minimum in the band's order."""
-    from depi.burnin import flat, nearby_minimum
-    from depi.gauss_newton import gauss_newton_matrix
-
-    head, r = nearby_minimum(problem, path, params, settings, rows)
-    return (*gauss_newton_matrix(head, r.path, r.params), flat(head, r.path, r.params))
-
-
-def averaged(state: State, problem, settings) -> State:
-    """``state`` with its Hessian the average of the warm-up's (``hmc_metric_states``)."""
-    n = int(state.metric_count[0])
-    return state._replace(band=state.metric_band / n, border=state.metric_border / n,
-                          centre=state.metric_centre / n, metric_band=np.zeros((0, 0)),
-                          metric_border=np.zeros((0, 0)), metric_count=np.zeros(1, np.int64),
-                          metric_centre=np.zeros(0))  # fmt: skip
 
 
 def find_step(problem, settings, path, params, state: State, rng, rows: int) -> None:
@@ -225,8 +210,6 @@ def factors(state: State, D: int, rows: int, offsets: int, drop: float = 0.0):
     another positive definite matrix: each block's HMC stays exact). Made once per
     Hessian and settings in a process (keyed by a hash of its content, so the same numbers
     whichever run made them)."""
-    from depi.gauss_newton import gap
-
     # The key hashes the border and about a thousand of the band's rows, spread over it: the
     # whole band would cost 0.5 s per run call at D = 200, m = 1,280 (428 MB), where a call
     # is a sweep or two. A Hessian is remade from other states everywhere at once, so

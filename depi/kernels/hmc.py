@@ -80,6 +80,9 @@ TEMPLATES = ("gauss_newton", "energy_gradient", "hmc_workspace", "reflections", 
              "leapfrog_steps", "whitened_gradient", "split_propose", "hmc_propose", "hmc_metropolis", "hmc_metropolis_split", "hmc_alpha", "hmc_diverging",
              "hmc_commit", "hmc_transition", "dual_average", "hmc_adapt", "hmc_energy", "hmc_run", "hmc_tail_run", "hmc_advance", "hmc_find_step")  # fmt: skip
 PRECONDITIONED = True
+#: What the sampler builds when the phase starts: the Gauss-Newton Hessian's factor
+#: (:func:`depi.burnin.preconditioner`).
+MASS_MATRIX = "factor"
 #: Runtime estimate (workflow/rules/common.smk): ns per path value and leapfrog step,
 #: plus ns per band entry (2D per value: the two triangular solves, memory-bound once the
 #: factor outgrows the caches), from ``benchmarks/bench_scaling.py`` (D = 20: 67 ns per

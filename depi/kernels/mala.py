@@ -38,11 +38,14 @@ from depi.kernels.record import count_whole_move, record_energy, record_step
 NAME = "mala"
 TEMPLATES = ("mala_run",)
 PRECONDITIONED = True
+#: What the sampler builds when the phase starts: the Gauss-Newton Hessian's factor
+#: (:func:`depi.burnin.preconditioner`).
+MASS_MATRIX = "factor"
 #: Runtime estimate (workflow/rules/common.smk): one leapfrog step per transition at
 #: the HMC kernel's cost per step (:func:`depi.kernels.hmc.leapfrog_seconds`).
 NS_PER_SITE_STEP = hmc.NS_PER_SITE_STEP
 
-__all__ = ["DIMS", "NAME", "NS_PER_SITE_STEP", "PRECONDITIONED", "TEMPLATES", "State", "describe", "end_adaptation",
+__all__ = ["DIMS", "MASS_MATRIX", "NAME", "NS_PER_SITE_STEP", "PRECONDITIONED", "TEMPLATES", "State", "describe", "end_adaptation",
            "find_step", "init", "preconditioned_rows", "restart_adaptation", "run", "schedule", "transition_seconds",
            "tuning"]
 
