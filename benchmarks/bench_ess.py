@@ -19,6 +19,10 @@ Samplers (run lengths times ``--scale``):
   the paper's protocol: integration time 2.4, 1,000 warm-up transitions), started directly from the
   start point (no seeding relaxations) with every transition kept; 20,000 recorded
   transitions. Its time includes building and factoring the mass matrix.
+- ``blocks`` (with ``--kernels ... blocks``): depi's opt-in ``kernel: blocks`` with the same
+  settings, start and lengths (a sweep: the parameters' move along the path's regression,
+  then every time block by one HMC transition). Its leapfrog steps per transition are a
+  block's steps plus the parameters' move's (each a whole window's worth of gradients).
 - ``nuts``: NumPyro's NUTS through its standard API at its defaults:
   ``MCMC(NUTS(potential_fn=U), num_warmup=500, num_samples=4000, num_chains=1)`` in
   float64, where U(X, p) is A0 of the same problem written in jax.numpy (the model's
@@ -68,12 +72,12 @@ NUTS for ESS/s of the worst parameter and of the worst value, and for us per lea
 step.
 
 Agreement (paper only): the conditional means and RMS of every x_a(n) and f from
-Metropolis and HMC must agree within Monte Carlo error: |difference| / sqrt(MCSE_1^2 +
+Metropolis and each of depi's gradient kernels must agree within Monte Carlo error: |difference| / sqrt(MCSE_1^2 +
 MCSE_2^2) below ``--z`` (default 4.5: with 1,621 values, a false alarm about 1% of the
 time) for all values. The script exits with status 1 when they do not.
 
     python benchmarks/bench_ess.py [--experiment paper] [--scale 1.0] [--no-nuts] [--no-dense]
-        [--dense-warmup 1000] [--dense-draws 4000] [--z 4.5]
+        [--dense-warmup 1000] [--dense-draws 4000] [--kernels hmc [blocks]] [--z 4.5]
 
 Needs NumPyro and JAX for the NUTS rows (``pip install -e '.[bench]'`` from the repository
 root). Output: one line per sampler with all its figures, then the ratios, then
@@ -99,7 +103,7 @@ from depi import config
 from depi.burnin import seed_by_relaxation
 from depi.experiment import make_problem, twin_data
 from depi.guard import overlaid
-from depi.kernels import hmc
+from depi.kernels import blocks, hmc
 from depi.sampler import SamplerSettings, init_state, sample
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -333,6 +337,9 @@ def main(argv=None):
     ap.add_argument("--dense-only", action="store_true", help="only depi's kernel and NUTS with dense_mass=True")
     ap.add_argument("--other-integrator", action="store_true",
                     help="also depi's kernel with the other hmc_integrator (leapfrog or split), row hmc_<it>")
+    ap.add_argument("--kernels", nargs="+", choices=("hmc", "blocks"), default=["hmc"],
+                    help="depi's gradient kernels to run, each with the same HMC settings (hmc: the default kernel; "
+                         "blocks: kernel blocks, opt-in), a row each")
     ap.add_argument("--z", type=float, default=4.5)
     args = ap.parse_args(argv)
     print(f"experiment {args.experiment}; load average at start: {' '.join(f'{v:.2f}' for v in os.getloadavg())}",
@@ -358,10 +365,11 @@ def main(argv=None):
 
     # From the start directly: no Metropolis sweeps, the kernel's warm-up (mass matrix, step) only.
     hmc_settings = default_kernel(cfg)
-    variants = [("hmc", hmc_settings)]
+    variants = [(k, dataclasses.replace(hmc_settings, kernel=k)) for k in dict.fromkeys(args.kernels)]
     if args.other_integrator:
         other = "leapfrog" if hmc_settings.hmc_integrator == "split" else "split"
         variants.append((f"hmc_{other}", dataclasses.replace(hmc_settings, hmc_integrator=other)))
+    per = None
     for name, settings in variants:
         record = int(20_000 * sc)
         stats[name], sec, cpu, acc, state = run_depi(problem, settings, start, record)
@@ -369,14 +377,22 @@ def main(argv=None):
         # With an integration time the count follows the adapted step (hmc_trajectory), fixed
         # while recording; per step: the recording's seconds over its steps (the warm-up's
         # count varies with its adapting step: on nakl its first half takes about 120 steps
-        # per transition, not 16).
-        steps = hmc.leapfrog_steps(settings.hmc_leapfrog, settings.hmc_trajectory, float(state.kernels["hmc"].step[0]))
+        # per transition, not 16). A sweep of kernel blocks: its blocks' leapfrog steps (each
+        # step over all blocks, a whole window's gradients and solves) plus its parameters' move
+        # (blocks.PARAM_LEAPFROG whole-window gradients).
+        adapted = float(state.kernels[settings.kernel].step[0])
+        steps = hmc.leapfrog_steps(settings.hmc_leapfrog, settings.hmc_trajectory, adapted)
+        extra = {}
+        if settings.kernel == "blocks":
+            extra = {"block_leapfrog": steps, "param_step": float(state.kernels["blocks"].pstep[0]),
+                     "blocks_rows": settings.blocks_rows}
+            steps += blocks.PARAM_LEAPFROG
         results[name] = row(stats[name], sec, cpu, record * steps, step_seconds=stats[name]["record_seconds"],
                             accept=acc, transitions=n_trans, leapfrog_per_transition=steps,
-                            integrator=settings.hmc_integrator, adapted_step=float(state.kernels["hmc"].step[0]),
-                            step="leapfrog")  # fmt: skip
+                            integrator=settings.hmc_integrator, adapted_step=adapted, step="leapfrog",
+                            divergent=stats[name]["divergent"], **extra)  # fmt: skip
         print(name, json.dumps(results[name]), flush=True)
-        if name == "hmc":
+        if name == "hmc" or per is None:
             per = steps
 
     if paper:

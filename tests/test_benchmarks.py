@@ -79,6 +79,16 @@ def test_scaling_runs_the_block_kernel():
     assert cell["factor_offsets_per_row"] == cell["band_width"] == 29 and cell["leapfrog_steps"] >= 1
 
 
+def test_the_ess_benchmark_runs_the_block_kernel_beside_hmc():
+    """``bench_ess.py --kernels hmc blocks``: a row for each of depi's kernels, from the same
+    start, each with its own leapfrog count (the block kernel's includes its parameters' move)."""
+    out = last_json(run("bench_ess.py", "--experiment", "lorentzian", "--scale", "0.002", "--no-nuts",
+                        "--kernels", "hmc", "blocks"))  # fmt: skip
+    assert out["experiment"] == "lorentzian" and {"hmc", "blocks"} <= set(out), out
+    for name in ("hmc", "blocks"):
+        assert out[name]["us_per_leapfrog"] > 0 and out[name]["ess_per_s_worst"] > 0, out[name]
+
+
 def test_f_given_the_path_is_narrower_than_its_marginal():
     (row,) = last_json(run("bench_gibbs_f.py", "--cells", "20x80"))["cells"]
     # The paper's window: the Laplace sd of f is the paper's 0.09 (PAPER.md, Figure 2: f = 8.25 +- 0.09).
