@@ -153,12 +153,14 @@ def init_state(problem: Problem, settings: SamplerSettings, seed, seeding: Seedi
     (:func:`depi.burnin.seed_by_relaxation`, which fills ``seeding`` if given: each
     relaxation step by step, for the recording); each scheduled kernel's initial state."""
     rng = np.random.Generator(np.random.PCG64(seed))
+    names = dict.fromkeys(p.kernel for p in phases(settings))
+    # Before the seeding's relaxations, so that a kernel refusing the problem does so at once.
+    kernels = {name: KERNELS[name].init(problem, settings) for name in names}
     relax_actions = np.zeros(0)
     if settings.burnin == "relax":
         path, params, relax_actions = seed_by_relaxation(problem, settings, rng, seeding)
     else:
         path, params = random_start(problem, rng)
-    names = dict.fromkeys(p.kernel for p in phases(settings))
     return ChainState(
         path=path,
         params=params,
@@ -167,7 +169,7 @@ def init_state(problem: Problem, settings: SamplerSettings, seed, seeding: Seedi
         rng_state=rng.bit_generator.state,
         moments=Moments.empty((problem.m + 1) * problem.D + problem.K),
         relax_actions=np.asarray(relax_actions, dtype=float),
-        kernels={name: KERNELS[name].init(problem, settings) for name in names},
+        kernels=kernels,
     )
 
 

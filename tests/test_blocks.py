@@ -9,6 +9,8 @@ from conftest import random_problem
 from depi.gauss_newton import gauss_newton_matrix
 from depi.kernels import blocks
 from depi.kernels.banded import band_gap
+from depi.models import get_model
+from depi.problem import Observations, Problem
 from depi.sampler import SamplerSettings
 
 
@@ -122,3 +124,25 @@ def test_a_block_potential_is_the_whole_actions_change(hessian):
         kernels.action_gradient(moved, params, problem.target, g_whole, np.zeros(1))
         kernels.action_gradient(np.ascontiguousarray(moved[r0:r1]), params, sub, g_part, np.zeros(1))
         np.testing.assert_allclose(g_part[a - r0 : b - r0], g_whole[a:b], rtol=1e-12, atol=1e-9)
+
+
+def with_mask(mask):
+    """A Lorenz96 problem observing ``mask`` ((m + 1, D) bool)."""
+    y = np.where(mask, 1.0, np.nan)
+    return Problem(get_model("lorenz96"), Observations(y, mask, 0.05), Rm=8.0, Rf=100.0, measurement="gaussian")
+
+
+def test_a_window_past_its_data_is_refused_by_name():
+    """The prediction experiment's window (data to n = 80 every other row, 40 rows after
+    it): refused, naming the kernel, the rows and the kernel that samples them; a window
+    whose last row falls between observations (a stride of 2, an odd m) is not."""
+    settings = SamplerSettings(kernel="blocks", hmc_adaptation="dual-averaging")
+    mask = np.zeros((121, 6), bool)
+    mask[0:81:2, ::2] = True
+    with pytest.raises(ValueError, match=r"kernel: blocks .* last 40 rows .*n = 80.*\(2 rows\); use kernel: hmc"):
+        blocks.init(with_mask(mask), settings)
+    assert blocks.past_the_data(mask) == (40, 2)
+    short = np.zeros((82, 6), bool)
+    short[0:82:2, ::2] = True
+    assert blocks.past_the_data(short) == (1, 2)
+    assert blocks.init(with_mask(short), settings).step[0] == settings.hmc_step

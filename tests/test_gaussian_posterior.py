@@ -66,13 +66,15 @@ WEIGHTS = {"equal": (4.0, 4.0), "per-component": ((4.0, 1.0, 9.0, 2.5), (4.0, 16
 # number > 1e3, that single-site moves need far longer runs than a test can afford.)
 # "wide": the "even" pattern with D = 12 components, where the mass matrix's band orders
 # them otherwise than 0 .. D-1 (depi.kernels.banded.band_order: w = 17, not 23).
-PATTERNS = {"even": (4, 10), "tail": (4, 6), "wide": (12, 10)}
+# "short_tail": data up to n = 8, the window 2 rows past it, no more than the data's own
+# gap: what kernel blocks accepts (it refuses a longer tail, depi.kernels.blocks.init).
+PATTERNS = {"even": (4, 10), "tail": (4, 6), "wide": (12, 10), "short_tail": (4, 8)}
 CASES = [(k, w, "even") for k in ("metropolis", "hmc", "mala") for w in WEIGHTS] + [("hmc", w, "tail") for w in WEIGHTS]
 CASES += [("hmc_T", "per-component", "even"), ("hmc_T", "equal", "tail"), ("hmc_T", "equal", "wide"),
           ("hmc_DA", "equal", "even"), ("hmc_DA", "equal", "tail"), ("hmc_DA_f32", "equal", "wide"), ("hmc_DA_gap", "equal", "wide"),
           ("hmc_split", "per-component", "even"), ("hmc_split", "equal", "tail"),
           ("hmc_split_metric", "per-component", "even"), ("hmc_split_metric", "equal", "wide"),
-          ("blocks", "per-component", "even"), ("blocks", "equal", "tail"), ("blocks_metric", "equal", "wide")]
+          ("blocks", "per-component", "even"), ("blocks", "equal", "short_tail"), ("blocks_metric", "equal", "wide")]
 
 
 @pytest.fixture(scope="module", params=CASES, ids="-".join)

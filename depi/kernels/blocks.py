@@ -70,7 +70,8 @@ from depi.kernels.hmc import MAX_DELTA_H, dual_average, leapfrog_steps, schedule
 from depi.kernels.record import record_energy, record_step
 
 __all__ = ["DIMS", "Factors", "MASS_MATRIX", "NAME", "NS_PER_SITE_STEP", "PRECONDITIONED", "TEMPLATES", "State",
-           "describe", "end_adaptation", "factors", "find_step", "init", "preconditioned_rows", "restart_adaptation",
+           "describe", "end_adaptation", "factors", "find_step", "init", "past_the_data", "preconditioned_rows",
+           "restart_adaptation",
            "run", "schedule", "transition_seconds", "tuning"]
 
 NAME = "blocks"
@@ -111,9 +112,32 @@ DIMS = {"step": ("scalar",), "dual": ("dual_averaging",), "pstep": ("scalar",), 
         "metric_count": ("scalar",), "metric_centre": ("site_or_parameter",)}  # fmt: skip
 
 
+def past_the_data(mask) -> tuple[int, int]:
+    """(rows of the window after its last observation, the largest gap between two observed
+    rows before it): a window running past its data by more than any gap in it is a
+    forecast window, which this kernel cannot sample (:func:`init`)."""
+    rows = np.flatnonzero(np.asarray(mask).any(axis=1))
+    if rows.size == 0:
+        return 0, 0
+    gaps = np.diff(rows)
+    return int(mask.shape[0] - 1 - rows[-1]), int(gaps.max()) if gaps.size else 0
+
+
 def init(problem, settings) -> State:
     """eps0 = ``hmc_step``, the parameters' step :data:`PARAM_STEP`; the Hessian is made
-    when the kernel's phase starts."""
+    when the kernel's phase starts. Refuses a window that runs past its data
+    (:func:`past_the_data`): the blocks move in the state coordinates, where the
+    unobserved tail's conditional is the model's own noisy continuation, which they do not
+    mix (the prediction experiment: step 0.017, 140 leapfrog steps per block, a third of
+    the sweeps divergent, ESS 2.7 of 20,000; README: Scaling, the time blocks); kernel hmc
+    samples that tail in its model-error coordinates."""
+    tail, gap_rows = past_the_data(problem.obs.mask)
+    if tail > max(gap_rows, 1):
+        last = problem.obs.mask.shape[0] - 1 - tail
+        raise ValueError(f"kernel: blocks cannot sample a window that runs past its data: its last {tail} rows "
+                         f"(after the last observation, n = {last}) are unobserved, more than any gap between "
+                         f"observations ({gap_rows} rows); use kernel: hmc, which samples such a tail in its "
+                         "model-error coordinates")  # fmt: skip
     return State(np.full(1, float(settings.hmc_step)), np.zeros(4), np.full(1, PARAM_STEP), np.zeros(4),
                  np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)),
                  np.zeros(1, np.int64), np.zeros(0))  # fmt: skip
