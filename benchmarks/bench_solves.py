@@ -11,7 +11,7 @@ from the minimum relaxed from the truth:
   ``--reps``), and the bytes of one layout;
 - ``--transitions`` HMC transitions of config.yaml's kernel from that minimum (the start
   of its warm-up, so short steps and many of them), seconds each: the whole band in
-  float64 (``depi.gauss_newton.FLOAT32_ENTRIES`` raised past it, ``hmc_factor_drop`` 0),
+  float64 (``depi.banded.FLOAT32_ENTRIES`` raised past it, ``hmc_factor_drop`` 0),
   the whole band as the kernel keeps it (float32 above ``FLOAT32_ENTRIES`` entries,
   ``hmc_factor_drop`` 0), and config.yaml's kernel (its ``hmc_factor_drop``), with the
   adapted step and f after them (the whole-band two agree to about 1e-8: their mass
@@ -55,8 +55,8 @@ def best_ms(solve, layout, border, v, reps: int) -> float:
 
 
 def transitions(problem, settings, path, params, n: int, float32_entries: int) -> dict:
-    saved = gauss_newton.FLOAT32_ENTRIES
-    gauss_newton.FLOAT32_ENTRIES = float32_entries
+    saved = banded.FLOAT32_ENTRIES
+    banded.FLOAT32_ENTRIES = float32_entries
     try:
         state = init_state(problem, settings, 0)
         state.path, state.params = path.copy(), params.copy()
@@ -65,7 +65,7 @@ def transitions(problem, settings, path, params, n: int, float32_entries: int) -
         sample(problem, settings, state, n)
         wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     finally:
-        gauss_newton.FLOAT32_ENTRIES = saved
+        banded.FLOAT32_ENTRIES = saved
     hmc = state.kernels["hmc"]
     return {"band_dtype": str(hmc.band.dtype), "seconds_per_transition": wall / n, "cpu_per_transition": cpu / n,
             "step": float(hmc.step[0]), "f": float(state.params[0])}  # fmt: skip
@@ -88,7 +88,7 @@ def main(argv=None) -> int:
     gapped = gauss_newton.mass_matrix(*gauss_newton.gauss_newton_factor(problem, r.path, r.params, drop=drop))
     v = np.random.default_rng(0).standard_normal(border.shape[0])
     out = {"D": args.D, "m": args.m, "values": border.shape[0], "band_entries": band.size,
-           "float32_entries": gauss_newton.FLOAT32_ENTRIES, "hmc_factor_drop": drop}  # fmt: skip
+           "float32_entries": banded.FLOAT32_ENTRIES, "hmc_factor_drop": drop}  # fmt: skip
     for name, b, bo in (("float64", band, border), ("float32", band.astype(np.float32), border), ("gapped", *gapped)):
         cols, rowb = banded.columns(b), banded.rows_backward(b)
         out[f"kept_offsets_{name}"] = [[0, cols.near], [cols.far, b.shape[1] - 1]]
@@ -103,8 +103,8 @@ def main(argv=None) -> int:
     settings = SamplerSettings(**{**vars(cfg.sampler), "kernel": "hmc", "burnin": "paper", "anneal_sweeps": 0,
                                   "settle_sweeps": 0, "hmc_warmup": 10, "thin": 1, "trace_stride": 100})  # fmt: skip
     whole = dataclasses.replace(settings, hmc_factor_drop=0.0)
-    for label, entries, s in (("float64", band.size, whole), ("float32", gauss_newton.FLOAT32_ENTRIES, whole),
-                              ("default", gauss_newton.FLOAT32_ENTRIES, settings)):  # fmt: skip
+    for label, entries, s in (("float64", band.size, whole), ("float32", banded.FLOAT32_ENTRIES, whole),
+                              ("default", banded.FLOAT32_ENTRIES, settings)):  # fmt: skip
         out[f"transitions_{label}"] = t = transitions(problem, s, r.path, r.params, args.transitions, entries)
         print(f"{label} ({t['band_dtype']} band): {t['seconds_per_transition']:.3f} s per transition "
               f"(CPU {t['cpu_per_transition']:.3f}), step {t['step']:.6g}, f {t['f']:.10f}", flush=True)  # fmt: skip

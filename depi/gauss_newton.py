@@ -21,6 +21,7 @@ from depi.kernels.banded import (
     column_scale,
     columns,
     gap,
+    kept_band,
     rows_backward,
     solve_lower,
     solve_upper,
@@ -28,12 +29,6 @@ from depi.kernels.banded import (
 from depi.problem import Problem
 
 log = logging.getLogger(__name__)
-
-#: A mass matrix's band factor with more entries than this (N (w + 1); 8 MB in float64,
-#: 16 MB for its two solve layouts, the L3 cache's size here) is kept in float32
-#: (:func:`mass_matrix`). Below it the solves run from the cache and float32 saves nothing.
-FLOAT32_ENTRIES = 1 << 20
-
 
 def gauss_newton_factor(problem: Problem, path, params, ridge: float = 0.0, beta: float = 1.0, drop: float = 0.0):
     """(band, border): the bordered band Cholesky factor (:mod:`depi.kernels.banded`) of
@@ -111,8 +106,9 @@ def _border(L: np.ndarray, border: np.ndarray) -> np.ndarray:
 
 def mass_matrix(band: np.ndarray, border: np.ndarray):
     """(band, border) as the gradient kernels keep their mass matrix's factor: the band
-    L_A rounded to float32 where it has more than :data:`FLOAT32_ENTRIES` entries, else
-    as it is. The triangular solves stream the band's two layouts from memory at every
+    L_A rounded to float32 where it has more than
+    :data:`depi.kernels.banded.FLOAT32_ENTRIES` entries, else as it is
+    (:func:`depi.kernels.banded.kept_band`). The triangular solves stream the band's two layouts from memory at every
     leapfrog step once they outgrow the cache, so float32 halves that traffic: 1.42 times
     faster per transition at D = 200, m = 320 (1.76 against 2.49 s,
     ``benchmarks/bench_solves.py``). The solves still compute in float64. HMC stays exact:
@@ -120,9 +116,7 @@ def mass_matrix(band: np.ndarray, border: np.ndarray):
     positive definite matrix M (L_A's diagonal stays positive), within about 1e-7 of the
     Gauss-Newton Hessian, and every use of the factor (momenta, kinetic energy,
     velocities, the reflections at bounds) is of that one M."""
-    if band.size > FLOAT32_ENTRIES:
-        band = band.astype(np.float32)
-    return band, border
+    return kept_band(band), border
 
 
 def solve(band: np.ndarray, border: np.ndarray, v: np.ndarray, idx: np.ndarray) -> np.ndarray:

@@ -7,7 +7,7 @@ import pytest
 from conftest import random_problem
 
 from depi.gauss_newton import gauss_newton_matrix
-from depi.kernels import blocks
+from depi.kernels import banded, blocks
 from depi.kernels.banded import band_gap
 from depi.models import get_model
 from depi.problem import Observations, Problem
@@ -59,6 +59,19 @@ def hessian():
     band, border = gauss_newton_matrix(problem, path, np.array([8.0]))
     state = blocks.init(problem, SamplerSettings(kernel="blocks", hmc_adaptation="dual-averaging"))
     return problem, state._replace(band=band, border=border)
+
+
+def test_a_large_hessians_block_factors_are_kept_in_float32(hessian, monkeypatch):
+    """Above banded.FLOAT32_ENTRIES the block factors are the float64 ones rounded (as the
+    default kernel's band, depi.kernels.banded.kept_band); V and Lc stay float64."""
+    problem, state = hessian
+    wide = blocks.factors(state, problem.D, rows=4, offsets=3)
+    monkeypatch.setattr(banded, "FLOAT32_ENTRIES", state.band.size - 1)
+    small = blocks.factors(state, problem.D, rows=4, offsets=3)
+    assert wide.cols.dtype == wide.rowb.dtype == np.float64
+    assert small.cols.dtype == small.rowb.dtype == np.float32 and small.V.dtype == small.Lc.dtype == np.float64
+    np.testing.assert_array_equal(small.cols, wide.cols.astype(np.float32))
+    np.testing.assert_array_equal(small.rowb, wide.rowb.astype(np.float32))
 
 
 def test_block_factors_are_the_principal_submatrices_factors(hessian):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from conftest import random_problem
 
-from depi import gauss_newton, storage
+from depi import storage
 from depi.kernels import banded
 from depi.sampler import SamplerSettings, Trace, init_state, sample
 from depi.schedule import phases
@@ -57,7 +57,7 @@ def test_chunked_run_with_a_float32_factor_is_bit_identical(tmp_path, monkeypatc
     (depi.gauss_newton.mass_matrix); here every factor does: the seeding's tempered
     transitions, the first mass matrix and the one remade from warm-up states. The
     checkpoint keeps the float32 band, and the chunked run is the whole one bit for bit."""
-    monkeypatch.setattr(gauss_newton, "FLOAT32_ENTRIES", 0)
+    monkeypatch.setattr(banded, "FLOAT32_ENTRIES", 0)
     kernel = dict(kernel="hmc", burnin="relax", relax_starts=2, relax_ladder=3, relax_transitions=5, hmc_warmup=450,
                   hmc_trajectory=0.9, hmc_metric_states=20, hmc_adaptation="dual-averaging")  # fmt: skip
     state = check_chunked_run(tmp_path, kernel)

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 from chains import mcse, mean_z, rms_z, run_chains
 
-from depi import gauss_newton
-from depi.kernels import banded
+from depi.kernels import banded, blocks
 from depi.models import get_model
 from depi.problem import Observations, Problem
 from depi.sampler import SamplerSettings
@@ -41,7 +40,7 @@ KERNELS["hmc_split_metric"] = (dict(kernel="hmc", burnin="relax", relax_starts=2
                                     hmc_metric_states=20, hmc_adaptation="dual-averaging", hmc_integrator="split",
                                     thin=1), 20_000)
 # The same with the mass matrix's band factor in float32, as a large problem keeps it
-# (depi.gauss_newton.mass_matrix; here forced by FLOAT32_ENTRIES = 0).
+# (depi.kernels.banded.kept_band; here forced by FLOAT32_ENTRIES = 0).
 KERNELS["hmc_DA_f32"] = KERNELS["hmc_DA"]
 # The same with the mass matrix's factor leaving out part of its band (hmc_factor_drop,
 # depi.gauss_newton.factor; config.yaml's 0.01 leaves the whole band at D = 12, 0.1 here
@@ -52,6 +51,8 @@ KERNELS["hmc_DA_gap"] = (dict(KERNELS["hmc_DA"][0], hmc_factor_drop=0.1), 20_000
 KERNELS["blocks"] = (dict(kernel="blocks", burnin="relax", relax_starts=2, hmc_warmup=1_000, hmc_trajectory=2.4,
                           hmc_adaptation="dual-averaging", blocks_rows=4, blocks_offsets=2, thin=1), 20_000)
 KERNELS["blocks_metric"] = (dict(KERNELS["blocks"][0], hmc_metric_states=20), 20_000)
+# The blocks' factors in float32, as a large problem keeps them (kept_band, forced).
+KERNELS["blocks_f32"] = KERNELS["blocks"]
 
 
 # The action's weights: one number, or one per component (the paper's R_m(l), R_f(a)),
@@ -74,14 +75,15 @@ CASES += [("hmc_T", "per-component", "even"), ("hmc_T", "equal", "tail"), ("hmc_
           ("hmc_DA", "equal", "even"), ("hmc_DA", "equal", "tail"), ("hmc_DA_f32", "equal", "wide"), ("hmc_DA_gap", "equal", "wide"),
           ("hmc_split", "per-component", "even"), ("hmc_split", "equal", "tail"),
           ("hmc_split_metric", "per-component", "even"), ("hmc_split_metric", "equal", "wide"),
-          ("blocks", "per-component", "even"), ("blocks", "equal", "short_tail"), ("blocks_metric", "equal", "wide")]
+          ("blocks", "per-component", "even"), ("blocks", "equal", "short_tail"), ("blocks_metric", "equal", "wide"),
+          ("blocks_f32", "per-component", "even")]
 
 
 @pytest.fixture(scope="module", params=CASES, ids="-".join)
 def run(request):
     with pytest.MonkeyPatch.context() as patch:
         if request.param[0].endswith("_f32"):
-            patch.setattr(gauss_newton, "FLOAT32_ENTRIES", 0)
+            patch.setattr(banded, "FLOAT32_ENTRIES", 0)
         return sampled(request.param)
 
 
@@ -103,8 +105,10 @@ def sampled(param):
     seeds = np.random.SeedSequence(5).spawn(CHAINS)
     states = []
     moments, draws = run_chains(problem, cfg, seeds, record, states)
-    if kernel.endswith("_f32"):
+    if kernel.endswith("_f32") and kernel.startswith("hmc"):
         assert all(s.kernels["hmc"].band.dtype == np.float32 for s in states)
+    if kernel.endswith("_f32") and kernel.startswith("blocks"):  # the last chain's factors, kept for its Hessian
+        assert blocks._FACTORS and all(f.cols.dtype == f.rowb.dtype == np.float32 for f in blocks._FACTORS.values())
     if kernel.endswith("_gap"):
         layouts = [banded.columns(s.kernels["hmc"].band) for s in states]
         assert all(c.far - c.near - 1 >= 6 for c in layouts), [(c.near, c.far) for c in layouts]

@@ -97,10 +97,10 @@ def test_a_band_without_a_gap_keeps_every_offset():
 
 def test_a_large_mass_matrix_keeps_its_band_in_float32(monkeypatch):
     band, border = np.ones((100, 5)), np.ones((102, 2))
-    monkeypatch.setattr(gauss_newton, "FLOAT32_ENTRIES", 500)
+    monkeypatch.setattr(banded, "FLOAT32_ENTRIES", 500)
     kept, kept_border = gauss_newton.mass_matrix(band, border)
     assert kept is band and kept_border is border
-    monkeypatch.setattr(gauss_newton, "FLOAT32_ENTRIES", 499)
+    monkeypatch.setattr(banded, "FLOAT32_ENTRIES", 499)
     rounded, kept_border = gauss_newton.mass_matrix(band, border)
     assert rounded.dtype == np.float32 and kept_border is border
     np.testing.assert_array_equal(rounded, band)

@@ -13,8 +13,8 @@ triangular solves read L_A in two other layouts made from it once per factor
 (:func:`columns` for the forward solve, :func:`rows_backward` for the backward one), in
 which both are contiguous vector updates and both read their layout in memory order.
 The layouts take the band's dtype: a large mass matrix keeps its band in float32
-(:func:`depi.gauss_newton.mass_matrix`), and the solves then read float32 entries and
-compute in float64.
+(:func:`kept_band`, for :func:`depi.gauss_newton.mass_matrix` and the block kernel's
+factors), and the solves then read float32 entries and compute in float64.
 Cost: factor O(N w^2), each triangular solve O(N w). Not model-specific: plain jit.
 
 A band with a gap (:class:`Layout`): a mass matrix's factor may keep only the offsets
@@ -48,6 +48,22 @@ class Layout(NamedTuple):
     values: np.ndarray  # (N, near + 1 + w - far + 1) in the band's dtype
     near: int
     far: int
+
+
+#: A mass matrix's band factor with more entries than this (N (w + 1); 8 MB in float64,
+#: 16 MB for its two solve layouts, the L3 cache's size here) is kept in float32
+#: (:func:`kept_band`). Below it the solves run from the cache and float32 saves nothing.
+FLOAT32_ENTRIES = 1 << 20
+
+
+def kept_band(band: np.ndarray) -> np.ndarray:
+    """``band`` rounded to float32 where it has more than :data:`FLOAT32_ENTRIES` entries,
+    else as it is: the factor the gradient kernels keep (the triangular solves stream it
+    from memory at every leapfrog step once it outgrows the cache, so float32 halves that
+    traffic). Rounded, it is the factor of another symmetric positive definite matrix (its
+    diagonal stays positive), so a kernel that uses it for every one of its mass matrix's
+    roles stays exact."""
+    return band.astype(np.float32) if band.size > FLOAT32_ENTRIES else band
 
 
 def band_order(reads: np.ndarray) -> tuple[np.ndarray, int]:

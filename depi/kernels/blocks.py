@@ -53,7 +53,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from depi.kernels import hmc
+from depi.kernels import banded, hmc
 from depi.kernels.action import gradient_into
 from depi.kernels.banded import (
     Layout,
@@ -63,6 +63,7 @@ from depi.kernels.banded import (
     column_scale,
     columns,
     gap,
+    kept_band,
     rows_backward,
 )
 from depi.kernels.common import Target
@@ -240,7 +241,8 @@ def factors(state: State, D: int, rows: int, offsets: int, drop: float = 0.0):
     # those rows tell one from another.
     rows_hashed = state.band[:: max(1, state.band.shape[0] // 1024)]
     key = (hashlib.blake2b(np.ascontiguousarray(rows_hashed).tobytes() + state.border.tobytes(),
-                           digest_size=16).digest(), state.band.shape, D, rows, offsets, drop)  # fmt: skip
+                           digest_size=16).digest(), state.band.shape, D, rows, offsets, drop,
+           banded.FLOAT32_ENTRIES)  # fmt: skip
     if key in _FACTORS:
         return _FACTORS[key]
     band = np.asarray(state.band, dtype=np.float64)
@@ -262,6 +264,7 @@ def factors(state: State, D: int, rows: int, offsets: int, drop: float = 0.0):
     if kept is not None:
         for L in Ls:
             L[:, kept[0] + 1 : kept[1]] = 0.0
+    Ls = [kept_band(L) for L in Ls]  # float32 where large, as the default kernel's (each block's one mass matrix)
     lower = [columns(L) for L in Ls]
     upper = [rows_backward(L) for L in Ls]
     near, far = lower[0].near, lower[0].far
