@@ -4,7 +4,8 @@ A transition kernel is one module (``metropolis``, ``hmc``, ``mala``, ``blocks``
 ``TEMPLATES``, its template functions (compiled per model by
 :func:`depi._jit.specialise`, reached as ``model.kernels``); ``State``, its own part of
 the chain state (a NamedTuple of arrays) with ``DIMS``, their dimension names in a
-checkpoint; ``init(problem, settings)``; ``schedule(settings, phase)``, the phase's
+checkpoint; ``init(problem, settings)`` (called before the seeding: a ValueError there
+refuses the problem at once); ``schedule(settings, phase)``, the phase's
 :class:`~depi.kernels.common.Schedule` with its adaptation settings; ``run(...)``, one
 phase's sweeps recorded by :func:`depi.kernels.record.record_step`; ``PRECONDITIONED``
 (whether it needs the Gauss-Newton mass matrix at its phase's start) and, if so,
