@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from conftest import random_problem
 
+from depi import sampler
 from depi.gauss_newton import gauss_newton_matrix
 from depi.kernels import banded, blocks
 from depi.kernels.banded import band_gap
@@ -159,3 +160,16 @@ def test_a_window_past_its_data_is_refused_by_name():
     short[0:82:2, ::2] = True
     assert blocks.past_the_data(short) == (1, 2)
     assert blocks.init(with_mask(short), settings).step[0] == settings.hmc_step
+
+
+def test_the_refusal_comes_before_the_seeding(monkeypatch):
+    """init_state initialises the kernels first: a refused window costs no relaxation."""
+    def seeded(*args, **kwargs):
+        raise AssertionError("the seeding ran before the kernel's refusal")
+
+    monkeypatch.setattr(sampler, "seed_by_relaxation", seeded)
+    mask = np.zeros((121, 6), bool)
+    mask[0:81:2, ::2] = True
+    settings = SamplerSettings(kernel="blocks", burnin="relax", hmc_adaptation="dual-averaging")
+    with pytest.raises(ValueError, match="kernel: blocks cannot sample a window that runs past its data"):
+        sampler.init_state(with_mask(mask), settings, 0)
