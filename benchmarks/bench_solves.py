@@ -11,7 +11,7 @@ from the minimum relaxed from the truth:
   ``--reps``), and the bytes of one layout;
 - ``--transitions`` HMC transitions of config.yaml's kernel from that minimum (the start
   of its warm-up, so short steps and many of them), seconds each: the whole band in
-  float64 (``depi.banded.FLOAT32_ENTRIES`` raised past it, ``hmc_factor_drop`` 0),
+  float64 (``depi.kernels.banded.FLOAT32_ENTRIES`` raised past it, ``hmc_factor_drop`` 0),
   the whole band as the kernel keeps it (float32 above ``FLOAT32_ENTRIES`` entries,
   ``hmc_factor_drop`` 0), and config.yaml's kernel (its ``hmc_factor_drop``), with the
   adapted step and f after them (the whole-band two agree to about 1e-8: their mass

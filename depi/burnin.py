@@ -221,18 +221,16 @@ def averaged_preconditioner(state, problem: Problem, settings):
     """``state`` with its mass matrix made from the warm-up's sum (:func:`add_to_metric`):
     the factor of the average of the Gauss-Newton Hessians at the chain's states, centred
     (the split integrator's z*) at the average of those states, the sums emptied."""
-    n = int(state.metric_count[0])
-    band, border = mass_matrix(*factor(state.metric_band / n, state.metric_border / n,
-                                       drop=float(settings.hmc_factor_drop), period=problem.D))  # fmt: skip
-    log.info("HMC mass matrix: the Gauss-Newton Hessian averaged over %d states of the warm-up", n)
-    return state._replace(band=band, border=border, centre=state.metric_centre / n, metric_band=np.zeros((0, 0)),
-                          metric_border=np.zeros((0, 0)), metric_count=np.zeros(1, np.int64),
-                          metric_centre=np.zeros(0))  # fmt: skip
+    averaged = averaged_hessian(state, problem, settings)
+    band, border = mass_matrix(*factor(averaged.band, averaged.border, drop=float(settings.hmc_factor_drop),
+                                       period=problem.D))  # fmt: skip
+    return averaged._replace(band=band, border=border)
 
 
 def averaged_hessian(state, problem: Problem, settings):
-    """:func:`averaged_preconditioner` for a kernel that keeps the Hessian itself: the
-    average of the warm-up's Gauss-Newton Hessians, not factored."""
+    """``state`` with the average of the warm-up's Gauss-Newton Hessians itself, not
+    factored (for a kernel that keeps the Hessian, ``MASS_MATRIX = "hessian"``), centred at
+    the average of their states, the sums emptied."""
     n = int(state.metric_count[0])
     log.info("%s mass matrix: the Gauss-Newton Hessian averaged over %d states of the warm-up",
              settings.kernel.upper(), n)  # fmt: skip

@@ -108,8 +108,9 @@ def mass_matrix(band: np.ndarray, border: np.ndarray):
     """(band, border) as the gradient kernels keep their mass matrix's factor: the band
     L_A rounded to float32 where it has more than
     :data:`depi.kernels.banded.FLOAT32_ENTRIES` entries, else as it is
-    (:func:`depi.kernels.banded.kept_band`). The triangular solves stream the band's two layouts from memory at every
-    leapfrog step once they outgrow the cache, so float32 halves that traffic: 1.42 times
+    (:func:`depi.kernels.banded.kept_band`). The triangular solves stream the band's two
+    layouts from memory at every leapfrog step once they outgrow the cache, so float32
+    halves that traffic: 1.42 times
     faster per transition at D = 200, m = 320 (1.76 against 2.49 s,
     ``benchmarks/bench_solves.py``). The solves still compute in float64. HMC stays exact:
     the rounded L_A with the float64 border W and L_S is the factor of another symmetric

@@ -19,8 +19,8 @@ preconditioned kernel also says in ``MASS_MATRIX`` what the sampler builds when 
 starts: ``"factor"``, the HMC mass matrix's factor (:func:`depi.burnin.preconditioner`,
 remade from the warm-up's sums by :func:`depi.burnin.averaged_preconditioner`), or
 ``"hessian"``, the Gauss-Newton Hessian itself (:func:`depi.burnin.hessian_preconditioner`,
-:func:`depi.burnin.averaged_hessian`), which ``blocks`` factors block by block. Adding a kernel is its module and one line in
-:data:`KERNELS`.
+:func:`depi.burnin.averaged_hessian`), which ``blocks`` factors block by block. Adding a
+kernel is its module and one line in :data:`KERNELS`.
 """
 
 from depi.kernels import action, blocks, hmc, mala, metropolis, record, rk4, tail

@@ -69,11 +69,11 @@ from depi.kernels.banded import (
 from depi.kernels.common import Target
 from depi.kernels.hmc import MAX_DELTA_H, dual_average, leapfrog_steps, schedule
 from depi.kernels.record import record_energy, record_step
+from depi.kernels.tail import head_rows
 
 __all__ = ["DIMS", "Factors", "MASS_MATRIX", "NAME", "NS_PER_SITE_STEP", "PRECONDITIONED", "TEMPLATES", "State",
            "describe", "end_adaptation", "factors", "find_step", "init", "past_the_data", "preconditioned_rows",
-           "restart_adaptation",
-           "run", "schedule", "transition_seconds", "tuning"]
+           "restart_adaptation", "run", "schedule", "transition_seconds", "tuning"]
 
 NAME = "blocks"
 TEMPLATES = ("block_target", "lower_solve", "upper_solve", "along", "param_move", "block_move", "blocks_run")
@@ -81,7 +81,7 @@ PRECONDITIONED = True
 #: What the sampler builds when the kernel's phase starts: the Gauss-Newton Hessian itself
 #: (:func:`depi.burnin.hessian_preconditioner`), whose blocks :func:`factors` factors.
 MASS_MATRIX = "hessian"
-#: Runtime estimate: HMC's per value and leapfrog step (two colours per sweep).
+#: Runtime estimate: HMC's per value and leapfrog step (:func:`transition_seconds`).
 NS_PER_SITE_STEP = hmc.NS_PER_SITE_STEP
 #: The parameters' move: its leapfrog steps (a fixed count, so that its acceptance falls
 #: steadily as its step grows and dual averaging finds the target) and its initial step
@@ -117,11 +117,8 @@ def past_the_data(mask) -> tuple[int, int]:
     """(rows of the window after its last observation, the largest gap between two observed
     rows before it): a window running past its data by more than any gap in it is a
     forecast window, which this kernel cannot sample (:func:`init`)."""
-    rows = np.flatnonzero(np.asarray(mask).any(axis=1))
-    if rows.size == 0:
-        return 0, 0
-    gaps = np.diff(rows)
-    return int(mask.shape[0] - 1 - rows[-1]), int(gaps.max()) if gaps.size else 0
+    gaps = np.diff(np.flatnonzero(np.asarray(mask).any(axis=1)))
+    return int(mask.shape[0] - head_rows(mask)), int(gaps.max()) if gaps.size else 0
 
 
 def init(problem, settings) -> State:
@@ -175,7 +172,7 @@ def describe(settings) -> str:
             f"(one HMC transition, the Gauss-Newton Hessian's marginal precision of the parameters as its mass "
             f"matrix), then every block of {settings.blocks_rows} rows given "
             f"its neighbours (the boundaries shifted by one of {settings.blocks_offsets} offsets drawn at random; "
-            f"the even blocks together, then the odd, each with its own Metropolis test), {steps}, the mass matrix "
+            f"each block in turn with its own Metropolis test), {steps}, the mass matrix "
             "the block's part of the Gauss-Newton Hessian at the minimum nearest the chain when the kernel's phase "
             f"starts; eps0 = {settings.hmc_step:g} initially, drawn in eps0 (1 +- {settings.hmc_jitter:g}), adapted "
             f"in the warm-up by dual averaging towards acceptance {settings.hmc_target_accept:g}, frozen while "
@@ -183,8 +180,9 @@ def describe(settings) -> str:
 
 
 def transition_seconds(settings, sites: int, D: int) -> float:
-    """Runtime estimate of one sweep: two colours of HMC's leapfrog over the window, and
-    the parameters' move (about four gradients)."""
+    """Runtime estimate of one sweep, on the high side: twice HMC's transition over the
+    window, and the parameters' move (about four gradients). Measured, a sweep costs 0.2 to
+    1 times HMC's transition in the scaling cells (README: Scaling, the time blocks)."""
     return 2.0 * hmc.transition_seconds(settings, sites, D) + 4.0 * sites * NS_PER_SITE_STEP * 1e-9
 
 
@@ -231,7 +229,7 @@ def factors(state: State, D: int, rows: int, offsets: int, drop: float = 0.0):
     of :mod:`depi.kernels.banded` (``cols[j]``, ``rowb[j]``, keeping the band offsets
     0..near and far..w), and the lower Cholesky factor ``Lc`` of the parameters' block C.
     With ``drop`` > 0 (``hmc_factor_drop``) every partition's factor leaves out the offsets
-    of :func:`depi.gauss_newton.gap` for the largest scale of any of them (the factor of
+    of :func:`depi.kernels.banded.gap` for the largest scale of any of them (the factor of
     another positive definite matrix: each block's HMC stays exact). Made once per
     Hessian and settings in a process (keyed by a hash of its content, so the same numbers
     whichever run made them)."""
