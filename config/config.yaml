@@ -38,6 +38,7 @@ sampler:
   relax_ladder: 20
   relax_transitions: 50
   relax_gtol: 0.1
+  relax_splice: 20  # one more relaxation, spliced from the others per 20 components; at D = 20 none (README: Seeding)
   hmc_warmup: 1000
   hmc_leapfrog: 8
   hmc_step: 0.2

@@ -33,6 +33,7 @@ from depi.kernels.common import Schedule
 from depi.kernels.tail import head_rows
 from depi.problem import Problem, random_start
 from depi.relax import relax
+from depi.schedule import splices
 
 log = logging.getLogger("depi")
 
@@ -50,8 +51,10 @@ class Seeding:
     which relaxation the chain starts from (``winner``, the first of the lowest).
 
     beta : (L+2,) float64, nan at step 0; path : (R, L+2, m+1, D) float64;
-    params : (R, L+2, K); action : (R, L+2) A0 at beta = 1; R = ``relax_starts``,
-    L = ``relax_ladder``.
+    params : (R, L+2, K); action : (R, L+2) A0 at beta = 1; R = ``relax_starts``, plus
+    one where the seeding splices (:func:`splices`): row ``splice``, the spliced start
+    at steps 0..L and its relaxation at step L+1 (nan where there was nothing to
+    splice); L = ``relax_ladder``.
     """
 
     beta: np.ndarray
@@ -59,12 +62,14 @@ class Seeding:
     params: np.ndarray
     action: np.ndarray
     winner: int = -1
+    splice: int = -1
 
     @classmethod
     def allocate(cls, problem: Problem, settings) -> Seeding:
-        R, S = int(settings.relax_starts), int(settings.relax_ladder) + 2
+        R, S = int(settings.relax_starts) + splices(problem.D, settings), int(settings.relax_ladder) + 2
         beta = np.concatenate([[np.nan], ladder(settings), [1.0]])
-        return cls(beta, np.zeros((R, S, problem.m + 1, problem.D)), np.zeros((R, S, problem.K)), np.zeros((R, S)))
+        return cls(beta, np.zeros((R, S, problem.m + 1, problem.D)), np.zeros((R, S, problem.K)), np.zeros((R, S)),
+                   splice=R - 1 if splices(problem.D, settings) else -1)  # fmt: skip
 
     def keep(self, problem: Problem, i: int, step: int, path, params) -> None:
         self.path[i, step] = path
@@ -102,7 +107,7 @@ def seed_by_relaxation(problem: Problem, settings, rng: np.random.Generator, see
                 seeding.keep(problem, i, step, full, kept.params[i, step])
         return extend_by_forecast(problem, head_path, params), params, actions
     betas = ladder(settings)
-    best, actions = None, []
+    best, actions, finals = None, [], []
     for i in range(settings.relax_starts):
         path, params = random_start(problem, rng)
         if seeding is not None:
@@ -122,13 +127,64 @@ def seed_by_relaxation(problem: Problem, settings, rng: np.random.Generator, see
         log.info("relaxation %d/%d: A0 = %.2f", i + 1, settings.relax_starts, r.action)
         if seeding is not None:
             seeding.keep(problem, i, len(betas) + 1, r.path, r.params)
+        finals.append(r)
         if best is None or r.action < best.action:
+            best = r
+            if seeding is not None:
+                seeding.winner = i
+    spliced = splice(problem, finals, int(settings.relax_splice), int(settings.relax_splice_rows))
+    if spliced is None and seeding is not None and seeding.splice >= 0:
+        seeding.path[seeding.splice], seeding.params[seeding.splice], seeding.action[seeding.splice] = np.nan, np.nan, np.nan
+    if spliced is not None:
+        i = settings.relax_starts
+        if seeding is not None:
+            for k in range(len(betas) + 1):
+                seeding.keep(problem, i, k, *spliced)
+        r = relax(problem, *spliced, method=settings.relax_method, gtol=float(settings.relax_gtol))
+        actions.append(r.action)
+        log.info("relaxation of the splice (each tile of %d components from the relaxation lowest there): A0 = %.2f",
+                 settings.relax_splice, r.action)  # fmt: skip
+        if seeding is not None:
+            seeding.keep(problem, i, len(betas) + 1, r.path, r.params)
+        if r.action < best.action:
             best = r
             if seeding is not None:
                 seeding.winner = i
     log.info("seeded from the lowest of %d relaxations: A0 = %.2f (all: %s)", len(actions), best.action,
              np.round(np.sort(actions), 1).tolist())  # fmt: skip
     return best.path, best.params, np.array(actions)
+
+
+def splice(problem: Problem, relaxations, width: int, rows: int = 0):
+    """(path, params): a start assembled from relaxed paths, or None where there is nothing
+    to splice. The window is cut into tiles of ``rows`` rows (0: all of them) by ``width``
+    components (rows 0..rows-1, rows..; components 0..width-1, width..2 width-1, ...),
+    and each tile is the path of the relaxation whose terms of A0 there
+    (:meth:`depi.problem.Problem.site_terms`: the tile's measurement terms and its
+    residuals' model terms) add up lowest; the parameters are the lowest relaxation's.
+
+    A wrong minimum of a large locally coupled system (Lorenz96 at D = 200) is wrong on a
+    few stretches of components and times and right elsewhere, and independent starts go
+    wrong in different places, so that every tile is right in some relaxation is far
+    likelier than that one relaxation is right everywhere. None when ``width`` is 0 or at
+    least D (with ``rows`` 0), with fewer than two relaxations, or when the lowest
+    relaxation is lowest on every tile (the splice would be that relaxation)."""
+    m1, D = problem.m + 1, problem.D
+    rows = m1 if rows <= 0 else int(rows)
+    if not (0 < width < D or (0 < width and rows < m1)) or len(relaxations) < 2:
+        return None
+    lowest = min(range(len(relaxations)), key=lambda i: relaxations[i].action)
+    terms = np.array([problem.site_terms(r.path, r.params) for r in relaxations])
+    path = relaxations[lowest].path.copy()
+    spliced = False
+    for n0 in range(0, m1, rows):
+        for a0 in range(0, D, width):
+            tile = (slice(n0, min(n0 + rows, m1)), slice(a0, min(a0 + width, D)))
+            j = int(np.argmin(terms[:, tile[0], tile[1]].sum(axis=(1, 2))))
+            if j != lowest:
+                path[tile] = relaxations[j].path[tile]
+                spliced = True
+    return (path, relaxations[lowest].params.copy()) if spliced else None
 
 
 def extend_by_forecast(problem: Problem, head_path, params) -> np.ndarray:

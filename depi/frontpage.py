@@ -24,7 +24,7 @@ import math
 from depi.config import ExperimentConfig
 from depi.diagnostics import ACCEPT_TOLERANCE, EBFMI_MIN, RHAT_MAX, STEP_COLLAPSE
 from depi.kernels import KERNELS
-from depi.schedule import phases
+from depi.schedule import phases, splices
 
 RELAX_METHODS = {"lbfgs": "L-BFGS-B", "gn": "damped Gauss-Newton"}
 _RST_SPECIAL = "\\*`_|[]<>"
@@ -78,7 +78,11 @@ def phase_items(cfg: ExperimentConfig) -> list[str]:
         items.append(("Seeding (burnin: relax)", f"the chain starts from the lowest of {s.relax_starts} annealed "
                       f"relaxations of A0 from random paths; each climbs a ladder of {s.relax_ladder} values of "
                       f"beta from {s.beta0:g} to 1 (Rf -> beta Rf) with {step}, then {method} to |grad A0| < "
-                      f"{s.relax_gtol:g}"))  # fmt: skip
+                      f"{s.relax_gtol:g}"
+                      + (f"; and one more from the relaxations spliced on tiles of "
+                         f"{f'{s.relax_splice_rows} rows by ' if s.relax_splice_rows else ''}{s.relax_splice} "
+                         f"components (each from the relaxation lowest there), if lower"
+                         if splices(cfg.model.D, s) else "")))  # fmt: skip
     for p in phases(s):
         unit = _unit(p.kernel)
         if p.stop is None:

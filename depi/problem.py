@@ -307,6 +307,14 @@ class Problem:
         """A0 with Rf replaced by beta Rf."""
         return sum(self.action_parts(path, params, beta))
 
+    def site_terms(self, path, params) -> np.ndarray:
+        """(m+1, D): the terms of A0 that belong to each path value x_a(n), its measurement
+        term and its residual g_a(n)'s model term (none at n = m); they add up to A0."""
+        path, params = self.check_path(path), self.check_params(params)
+        out = np.empty((self.m + 1, self.D))
+        self.model.kernels.site_terms(path, params, self.target, out)
+        return out
+
     def gradient(self, path, params, beta: float = 1.0) -> tuple[float, np.ndarray, np.ndarray]:
         """(A0, dA0/dpath ``(m+1, D)``, dA0/dp ``(K,)``) at beta Rf."""
         path, params = self.check_path(path), self.check_params(params)

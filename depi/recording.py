@@ -300,8 +300,9 @@ def _log_trace(rec: rr.RecordingStream, trace: Trace, obs: Observations, t: np.n
             _strip_columns(f"band/{name}/upper", rec, trace.mom_sweep, t, mean + rms, "band")
 
 
-def seeding_series_name(r: int, winner: int) -> str:
-    return f"relaxation {r + 1}" + (": lowest A0, the chain starts here" if r == winner else "")
+def seeding_series_name(r: int, winner: int, splice: int = -1) -> str:
+    name = f"relaxation {r + 1}" + (" (the splice of the others)" if r == splice else "")
+    return name + (": lowest A0, the chain starts here" if r == winner else "")
 
 
 def _log_seeding(rec: rr.RecordingStream, seeding: Seeding, obs: Observations, t: np.ndarray) -> None:
@@ -315,7 +316,7 @@ def _log_seeding(rec: rr.RecordingStream, seeding: Seeding, obs: Observations, t
             _strip_columns(f"seeding/paths/{component_name(a)}/{relaxation_name(r)}", rec, steps, t,
                            seeding.path[r, :, :, a], kind, timeline=SEEDING)  # fmt: skip
         entity = f"seeding/log10_action/{relaxation_name(r)}"
-        rec.log(entity, rr.SeriesLines(colors=[KINDS[kind][0]], names=[seeding_series_name(r, seeding.winner)],
+        rec.log(entity, rr.SeriesLines(colors=[KINDS[kind][0]], names=[seeding_series_name(r, seeding.winner, seeding.splice)],
                                        widths=[3.0 if r == seeding.winner else 1.0]), static=True)  # fmt: skip
         rec.send_columns(entity, indexes=[rr.TimeColumn(SEEDING, sequence=steps)],
                          columns=rr.Scalars.columns(scalars=np.log10(seeding.action[r])))  # fmt: skip
@@ -329,7 +330,8 @@ def _log_seeding(rec: rr.RecordingStream, seeding: Seeding, obs: Observations, t
 def seeding_summary(seeding: Seeding) -> str:
     """Markdown: the relaxations by final A0 (at beta = 1), lowest first, the winner marked."""
     final = seeding.action[:, -1]
-    rows = [f"| {r + 1}{' (winner: the chain starts here)' if r == seeding.winner else ''} | {final[r]:.2f} |"
+    rows = [f"| {r + 1}{' (the splice of the others)' if r == seeding.splice else ''}"
+            f"{' (winner: the chain starts here)' if r == seeding.winner else ''} | {final[r]:.2f} |"
             for r in np.argsort(final, kind="stable")]  # fmt: skip
     return (f"The chain starts from the lowest of {len(final)} relaxations. Timeline `seeding`: step 0 the random "
             f"starts, 1-{len(seeding.beta) - 2} the beta ladder, {len(seeding.beta) - 1} the final relaxation.\n\n"

@@ -101,6 +101,14 @@ class SamplerSettings:
         to 1, ``relax_transitions`` HMC transitions at each, then ``relax_method`` to
         |grad| < ``relax_gtol``), then ``settle_sweeps`` Metropolis sweeps at beta = 1
         (kernel metropolis) or nothing (kernels hmc, mala).
+    relax_splice, relax_splice_rows : int, int
+        ``relax_splice`` 0: off. w > 0, with D > w (or ``relax_splice_rows`` > 0): after
+        the relaxations, one more from a path spliced from them: on each tile of
+        ``relax_splice_rows`` rows (0: the whole window) by w components, the relaxation
+        whose terms of A0 there are lowest (:func:`depi.burnin.splice`); the chain starts
+        from it where its A0 is the lowest. A wrong minimum of a large system is mostly
+        right, wrong on a few stretches of components and times, and different starts go
+        wrong in different places.
     relax_method : {"lbfgs", "gn"}
         The seeding's and the preconditioner's relaxation (:func:`depi.relax.relax`):
         L-BFGS-B, or damped Gauss-Newton for stiff models (the neuron model).
@@ -169,6 +177,8 @@ class SamplerSettings:
     relax_transitions: int = 50
     relax_gtol: float = 0.1
     relax_method: str = "lbfgs"
+    relax_splice: int = 0
+    relax_splice_rows: int = 0
     hmc_warmup: int = 1000
     hmc_leapfrog: int = 8
     hmc_step: float = 0.2
@@ -197,6 +207,8 @@ class SamplerSettings:
         if not isinstance(self.hmc_integrator, str) or self.hmc_integrator not in HMC_INTEGRATORS:
             raise ValueError(f"hmc_integrator: must be one of {list(HMC_INTEGRATORS)}, got {self.hmc_integrator!r}")
         check_int("relax_transitions", self.relax_transitions, 0)
+        check_int("relax_splice", self.relax_splice, 0)
+        check_int("relax_splice_rows", self.relax_splice_rows, 0)
         check_int("blocks_rows", self.blocks_rows, 1)
         check_int("blocks_offsets", self.blocks_offsets, 1)
         if self.blocks_offsets > self.blocks_rows:
@@ -310,6 +322,13 @@ def phases(settings: SamplerSettings) -> list[Phase]:
         add("warm-up", s.kernel, s.hmc_warmup)
     out.append(Phase("recording", s.kernel, t, None, False))
     return out
+
+
+def splices(D: int, settings) -> bool:
+    """Whether the seeding splices its relaxations (:func:`depi.burnin.splice`): ``relax_splice``
+    > 0, below D or with ``relax_splice_rows`` > 0, and at least two relaxations."""
+    width, rows = int(settings.relax_splice), int(settings.relax_splice_rows)
+    return 0 < width and (width < D or rows > 0) and int(settings.relax_starts) >= 2
 
 
 def check_int(name, value, minimum):

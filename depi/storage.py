@@ -43,8 +43,9 @@ Kinds
     produced it. The burn-in's checkpoint of a chain seeded by relaxations with
     recordings on also has group ``seeding`` (the :class:`depi.burnin.Seeding` arrays
     ``beta (step)``, ``path (relaxation, step, time, component)``, ``params
-    (relaxation, step, parameter)``, ``action (relaxation, step)``) and attr
-    ``seeding_winner``; it is optional, so checkpoints without it stay readable.
+    (relaxation, step, parameter)``, ``action (relaxation, step)``) and attrs
+    ``seeding_winner`` and ``seeding_splice`` (the spliced relaxation's row, -1 for none;
+    absent in older checkpoints: -1); it is optional, so checkpoints without it stay readable.
 
 Not a zarr store: ``draws.nc``, the thinned draws as ArviZ InferenceData (netCDF4, one
 file), built by :mod:`depi.draws` and written atomically by :func:`save_draws`.
@@ -551,6 +552,7 @@ def save_checkpoint(path, state: ChainState, trace: Trace, settings: SamplerSett
     }
     if seeding is not None:
         attrs["seeding_winner"] = int(seeding.winner)
+        attrs["seeding_splice"] = int(seeding.splice)
     with atomic_group(path, "checkpoint", attrs, fingerprint) as g:
         for name, dims in _STATE_ARRAYS.items():
             write_array(g, name, getattr(state, name), dims)
@@ -642,7 +644,7 @@ def load_seeding(path, expect: dict | None = None) -> Seeding | None:
         raise DamagedStoreError(f"{path}: no 'seeding' group; {_ADVICE}")
     where = f"{path}/seeding"
     return Seeding(**{name: read(g["seeding"], name, where) for name in _SEEDING_DIMS},
-                   winner=int(g.attrs["seeding_winner"]))  # fmt: skip
+                   winner=int(g.attrs["seeding_winner"]), splice=int(g.attrs.get("seeding_splice", -1)))  # fmt: skip
 
 
 # Merged accumulators and forecasts -------------------------------------------------------------

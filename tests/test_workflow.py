@@ -423,7 +423,7 @@ def test_default_config_is_the_papers():
     # out) but these: depi's way of sampling (its header, README: Sampling), recorded shorter.
     departures = {"sampler.kernel", "sampler.burnin", "sampler.relax_starts", "sampler.thin", "sampler.end_stride",
                   "sampler.trace_stride", "sampler.hmc_trajectory", "sampler.hmc_adaptation", "sampler.hmc_factor_drop",
-                  "run.record_sweeps",
+                  "sampler.relax_splice", "run.record_sweeps",
                   "recording.path_every",
                   "recording.moments_every"}  # fmt: skip
     differ = set()

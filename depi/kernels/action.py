@@ -50,6 +50,24 @@ def model_total(g, Rf, wf):
     return 0.5 * Rf * total
 
 
+def site_terms(path, params, target, out):
+    """Write into ``out : (m+1, D)`` the terms of A0 that belong to each path value x_a(n):
+    its measurement term where (n, a) is observed, and the model term (Rf/2) wf_a g_a(n)^2
+    of the residual from n to n + 1 (none at n = m); they add up to A0
+    (:func:`depi.burnin.splice` compares relaxations by their sums over tiles)."""
+    m1, D = path.shape
+    Fc = np.empty((m1, D))
+    g = np.empty((m1 - 1, D))
+    fill_cache(path, params, target.u, target.reads, target.hdt, Fc, g)
+    y, mask = target.y, target.mask
+    for n in range(m1):
+        for a in range(D):
+            t = measurement_site(y[n, a], path[n, a], target.Rm[a], target.kind) if mask[n, a] else 0.0
+            if n < m1 - 1:
+                t += 0.5 * target.Rf * target.wf[a] * (g[n, a] * g[n, a])
+            out[n, a] = t
+
+
 def action_parts(path, params, target):
     """(measurement term, model term (Rf/2) sum |g|^2) of a path."""
     m1, D = path.shape

@@ -172,6 +172,8 @@ properties:
       relax_ladder: {type: integer, minimum: 1, default: 20, description: Rf-annealing steps of each relaxation}
       relax_transitions: {type: integer, minimum: 0, default: 50, description: "HMC transitions at each step (0: L-BFGS-B at each)"}
       relax_gtol: {type: number, exclusiveMinimum: 0, default: 0.1, description: "the seeding's and the preconditioner's relaxations stop at |grad A0| < relax_gtol"}
+      relax_splice: {type: integer, minimum: 0, default: 0, description: "burnin relax: also relax a path spliced from the relaxations, on each tile of relax_splice_rows rows by this many components the one with the lowest terms of A0 there; the chain starts from it if it is lower (0: off; at least D, with relax_splice_rows 0: nothing to splice)"}
+      relax_splice_rows: {type: integer, minimum: 0, default: 0, description: "the splice's tiles are this many rows by relax_splice components (0: the whole window)"}
       relax_method: {type: string, default: lbfgs, description: "the seeding relaxations' method: lbfgs, or gn (damped Gauss-Newton, for stiff models)"}
       hmc_warmup:
         type: integer
