@@ -49,6 +49,8 @@ TINY = [
     ("bench_relax.py", ("--starts", "1"), ("lbfgs_Rf100",)),
     ("bench_seeding.py", ("--seeds", "1", "--starts", "2"), ("1",)),
     ("bench_blocks.py", ("--cells", "20x80", "--warmup", "10", "--record", "10"), ("cells",)),
+    ("bench_splice.py", ("--D", "40", "--m", "10", "--starts", "2", "--seeds", "1"),
+     ("cells", "in_truth_basin", "best_relaxation_in_truth_basin")),
     ("bench_divergences.py", ("--experiment", "paper", "--seeds", "0", "--record", "20",
                               "--variant", "short:hmc_warmup=20,hmc_integrator=split"), ("experiment", "short")),
 ]  # fmt: skip
