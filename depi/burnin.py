@@ -11,7 +11,10 @@ HMC transitions at that beta (with that beta's Gauss-Newton preconditioner, its 
 adapted), so the path can still hop between the shallow basins of the tempered action;
 at beta = 1 ``relax_method`` (L-BFGS-B, or damped Gauss-Newton) takes it to the minimum. With ``relax_transitions: 0`` each step
 is a deterministic L-BFGS-B relaxation instead; measured on 11 twin data sets, that
-reaches the lowest minimum from far fewer starts on some (README: Sampling).
+reaches the lowest minimum from far fewer starts on some (README: Sampling). With
+``relax_splice`` (and more components than it), one more relaxation starts from a path
+spliced from the others tile by tile (:func:`splice`): on a large system no single
+relaxation is right everywhere, but each tile is right in some (README: Seeding at large D).
 
 Only the chain's start depends on this; the recorded samples come from the fixed kernel
 afterwards, so the sampler stays exact. Chains seed independently, so chains that
