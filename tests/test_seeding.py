@@ -1,6 +1,7 @@
 """The seeding's splice (``relax_splice``, :func:`depi.burnin.splice`): the terms of A0 per
-component against a NumPy reference, the splice taking each run of components from the
-relaxation lowest there, and nothing changed where there is nothing to splice."""
+path value against a NumPy reference, the splice taking each tile from the relaxation
+lowest there, reaching the truth's minimum on a large system where no relaxation does,
+and nothing changed where there is nothing to splice."""
 
 import dataclasses
 from pathlib import Path
