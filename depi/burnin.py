@@ -69,10 +69,11 @@ class Seeding:
 
     @classmethod
     def allocate(cls, problem: Problem, settings) -> Seeding:
-        R, S = int(settings.relax_starts) + splices(problem.D, settings), int(settings.relax_ladder) + 2
+        spliced = splices(problem.D, settings)
+        R, S = int(settings.relax_starts) + spliced, int(settings.relax_ladder) + 2
         beta = np.concatenate([[np.nan], ladder(settings), [1.0]])
         return cls(beta, np.zeros((R, S, problem.m + 1, problem.D)), np.zeros((R, S, problem.K)), np.zeros((R, S)),
-                   splice=R - 1 if splices(problem.D, settings) else -1)  # fmt: skip
+                   splice=R - 1 if spliced else -1)  # fmt: skip
 
     def keep(self, problem: Problem, i: int, step: int, path, params) -> None:
         self.path[i, step] = path
@@ -174,7 +175,7 @@ def splice(problem: Problem, relaxations, width: int, rows: int = 0):
     relaxation is lowest on every tile (the splice would be that relaxation)."""
     m1, D = problem.m + 1, problem.D
     rows = m1 if rows <= 0 else int(rows)
-    if not (0 < width < D or (0 < width and rows < m1)) or len(relaxations) < 2:
+    if width <= 0 or (width >= D and rows >= m1) or len(relaxations) < 2:
         return None
     lowest = min(range(len(relaxations)), key=lambda i: relaxations[i].action)
     terms = np.array([problem.site_terms(r.path, r.params) for r in relaxations])
