@@ -11,11 +11,15 @@ and whether the default seeding finds that basin.
    (target < 0.05), and the RK4 forecast from the posterior mean end state with the mean
    parameters and the known stimulus, scored on spike times (V crossing 0 mV upwards)
    against the truth's over the prediction window (target: within 1 ms for >= 100 ms).
-   Writes the forecast figure (``--figure``). Not the workflow's chains: one chain from a
-   start the workflow cannot know, so R-hat is not available here.
+   Writes the forecast figure (``--figure``). Not the workflow's chains: chains from a
+   start the workflow cannot know. With ``--chains`` C > 1, C chains (generator seeds 2 ..
+   C + 1) from that same start, one after the other, and every parameter's R-hat and bulk
+   ESS over them (the figures above are the first chain's); ``--param-moves`` n sets
+   ``hmc_param_moves`` (the Laplace moves, depi.kernels.laplace).
 
     python benchmarks/bench_nakl.py [--config config/nakl.yaml] [--m 5000] [--starts 1]
-        [--warmup 500] [--record 2000] [--figure docs/nakl_forecast.png]
+        [--warmup 500] [--record 2000] [--chains 1] [--param-moves N]
+        [--figure docs/nakl_forecast.png]
 
 The last line is one JSON object with the figures.
 """
@@ -32,6 +36,7 @@ import numpy as np
 
 from depi.burnin import seed_by_relaxation
 from depi.config import from_dict
+from depi.ess import ess_bulk, rhat
 from depi.experiment import make_problem, twin_data
 from depi.forecast import forecast
 from depi.guard import overlaid
@@ -57,6 +62,8 @@ def main() -> None:
     ap.add_argument("--figure", default="docs/nakl_forecast.png")
     ap.add_argument("--metric-states", type=int, default=None,
                     help="hmc_metric_states (default: the config's; 0: the Hessian at the minimum throughout)")
+    ap.add_argument("--chains", type=int, default=1, help="chains from the same start (R-hat over them)")
+    ap.add_argument("--param-moves", type=int, default=None, help="hmc_param_moves (default: the config's)")
     args = ap.parse_args()
     root = Path(__file__).resolve().parents[1]
     raw = overlaid(root / "config/config.yaml", [args.config])  # what snakemake --configfile runs
@@ -75,7 +82,10 @@ def main() -> None:
     print(f"minimum nearest the truth: A0 = {near.action:.1f} ({out['nearest_minimum_seconds']:.1f} s)", flush=True)
 
     settings = dataclasses.replace(cfg.sampler, relax_starts=max(1, args.starts), hmc_warmup=args.warmup, thin=1,
-                                   end_stride=10, trace_stride=10)  # fmt: skip
+                                   end_stride=10, trace_stride=1)  # fmt: skip
+    if args.param_moves is not None:
+        settings = dataclasses.replace(settings, hmc_param_moves=args.param_moves)
+    out["hmc_param_moves"] = settings.hmc_param_moves
     if args.metric_states is not None:
         settings = dataclasses.replace(settings, hmc_metric_states=args.metric_states)
     out["hmc_trajectory"], out["hmc_metric_states"] = settings.hmc_trajectory, settings.hmc_metric_states
@@ -87,14 +97,33 @@ def main() -> None:
         print(f"seeding: A0 {out['seeding_A0']} ({out['seeding_seconds_per_start']:.0f} s per start)", flush=True)
 
     names = dict.fromkeys(p.kernel for p in phases(settings))
-    rng = np.random.Generator(np.random.PCG64(2))
-    state = ChainState(path=near.path.copy(), params=near.params.copy(), accept_window=np.zeros(6, np.int64),
-                       sweep=0, rng_state=rng.bit_generator.state,
-                       moments=Moments.empty(out["sites"]), relax_actions=np.zeros(0),
-                       kernels={n: KERNELS[n].init(problem, settings) for n in names})  # fmt: skip
-    t0 = time.perf_counter()
-    trace = sample(problem, settings, state, settings.burnin_sweeps + args.record)
-    out["sampling_seconds"] = time.perf_counter() - t0
+    chains = []
+    for c in range(max(1, args.chains)):
+        rng = np.random.Generator(np.random.PCG64(2 + c))
+        chain = ChainState(path=near.path.copy(), params=near.params.copy(), accept_window=np.zeros(6, np.int64),
+                           sweep=0, rng_state=rng.bit_generator.state,
+                           moments=Moments.empty(out["sites"]), relax_actions=np.zeros(0),
+                           kernels={n: KERNELS[n].init(problem, settings) for n in names})  # fmt: skip
+        t0 = time.perf_counter()
+        chain_trace = sample(problem, settings, chain, settings.burnin_sweeps + args.record)
+        seconds = time.perf_counter() - t0
+        kept = chain_trace.trace_sweep >= settings.burnin_sweeps
+        tune = chain.kernels["hmc"].move_tune if "hmc" in chain.kernels else np.zeros(0)
+        chains.append({"seconds": seconds, "acceptance": float(np.nanmean(chain_trace.accept[kept, 0])),
+                       "move_acceptance": float(tune[3] and tune[2] / tune[3]) if tune.size else None,
+                       "params": chain_trace.params[kept]})  # fmt: skip
+        print(f"chain {c}: {seconds:.0f} s, acceptance {chains[-1]['acceptance']:.2f}, Laplace moves' acceptance "
+              f"{chains[-1]['move_acceptance']}", flush=True)  # fmt: skip
+        if c == 0:
+            state, trace = chain, chain_trace
+            out["sampling_seconds"] = seconds
+    draws = np.stack([c.pop("params") for c in chains]).transpose(2, 0, 1)  # (K, chain, draw)
+    out["chains"] = chains
+    out["ess_bulk"] = dict(zip(problem.model.param_names, np.round(ess_bulk(draws), 1).tolist()))
+    out["ess_bulk_min"] = float(np.nanmin(ess_bulk(draws)))
+    if len(chains) > 1:
+        out["rhat"] = dict(zip(problem.model.param_names, np.round(rhat(draws), 3).tolist()))
+        out["rhat_max"] = float(np.nanmax(rhat(draws)))
     rec = trace.trace_sweep >= settings.burnin_sweeps
     out["acceptance"] = float(np.nanmean(trace.accept[rec, 0]))
     out["hmc_step"] = float(state.kernels["hmc"].step[0])

@@ -14,6 +14,7 @@ import numpy as np
 
 from depi import ess
 from depi.kernels.hmc import MAX_DELTA_H
+from depi.kernels.laplace import TARGET_ACCEPT
 
 
 def common_draws(counts) -> int:
@@ -123,3 +124,16 @@ def kernel_warnings(kernel: str, initial_step: float, target_accept: float, step
                        f"{EBFMI_MIN:g}): the energy levels are explored poorly (heavy tails, or a chain still "
                        "drifting)")  # fmt: skip
     return out
+
+
+def move_warnings(accepts) -> list[str]:
+    """A warning where the Laplace moves' acceptance while recording (``hmc_param_moves``,
+    per chain; None: none recorded, not checked) is more than ``ACCEPT_TOLERANCE`` from
+    the target their scale adapted to in the warm-up (:data:`depi.kernels.laplace.TARGET_ACCEPT`)."""
+    acc = np.array([np.nan if a is None else a for a in accepts], dtype=float)
+    bad = np.flatnonzero(np.abs(acc - TARGET_ACCEPT) > ACCEPT_TOLERANCE)
+    if not bad.size:
+        return []
+    return [f"hmc: the Laplace moves' acceptance while recording {np.round(acc[bad], 3).tolist()} in chain(s) "
+            f"{bad.tolist()}, far from the target {TARGET_ACCEPT:g} (more than {ACCEPT_TOLERANCE:g} off): their "
+            "proposal adapted in the warm-up does not suit the recorded chain (hmc_param_moves)"]  # fmt: skip

@@ -18,7 +18,15 @@ import numpy as np
 
 from depi import frontpage, plots, provenance, storage, tables
 from depi.config import ExperimentConfig
-from depi.diagnostics import RHAT_MAX, common_draws, convergence, different_basins, ebfmi, kernel_warnings
+from depi.diagnostics import (
+    RHAT_MAX,
+    common_draws,
+    convergence,
+    different_basins,
+    ebfmi,
+    kernel_warnings,
+    move_warnings,
+)
 from depi.experiment import load_data, make_problem
 from depi.forecast import forecast as run_forecast
 from depi.kernels import KERNELS
@@ -157,6 +165,10 @@ def chain_diagnostics(cfg: ExperimentConfig, problem: Problem, chains: list[list
         out["ebfmi_per_chain"] = [ebfmi(e) for e in energies]
     out["warnings"] += kernel_warnings(cfg.sampler.kernel, tunings[0]["initial_step"], tunings[0]["target_accept"],
                                        steps, accepts, energies, diverging)  # fmt: skip
+    moves = [t.get("move_accept") for t in tunings]
+    if any(a is not None for a in moves):
+        out["param_move_accept_per_chain"] = moves
+        out["warnings"] += move_warnings(moves)
     if len(draws) < 2 or min(d.shape[0] for d in draws) < 4:
         out["warnings"].append("fewer than 2 chains or 4 thinned samples per chain: no R-hat")
         for w in out["warnings"]:

@@ -138,6 +138,10 @@ class SamplerSettings:
         locally the entries decay with that distance, so the factor grows as N instead
         of N D, and it is still the exact factor of a mass matrix near the Gauss-Newton
         Hessian (HMC stays exact). Where no such s exists (small D) the whole band is kept.
+    hmc_param_moves : int
+        Kernel hmc: n > 0 Laplace moves before every transition, random-walk steps of the
+        parameters that carry the path along its conditional posterior's Gaussian
+        approximation and are exact on their own (:mod:`depi.kernels.laplace`); 0: none.
     hmc_adaptation : {"dual-averaging", "windows"}
         How the warm-up adapts the leapfrog step towards ``hmc_target_accept``.
         ``dual-averaging``: after every transition, Nesterov dual averaging of the log step
@@ -188,6 +192,7 @@ class SamplerSettings:
     hmc_trajectory: float = 0.0
     hmc_metric_states: int = 0
     hmc_factor_drop: float = 0.0
+    hmc_param_moves: int = 0
     hmc_adaptation: str = "windows"
     hmc_integrator: str = "leapfrog"
     blocks_rows: int = 80
@@ -202,6 +207,10 @@ class SamplerSettings:
             check_int(name, getattr(self, name), 1)
         check_int("hmc_warmup", self.hmc_warmup, 0)
         check_int("hmc_metric_states", self.hmc_metric_states, 0)
+        check_int("hmc_param_moves", self.hmc_param_moves, 0)
+        if self.hmc_param_moves > 0 and self.kernel != "hmc":
+            raise ValueError(f"hmc_param_moves: the Laplace moves are kernel hmc's, not {self.kernel}'s; set "
+                             f"hmc_param_moves: 0 or kernel: hmc; got {self.hmc_param_moves!r}")  # fmt: skip
         if not isinstance(self.hmc_adaptation, str) or self.hmc_adaptation not in HMC_ADAPTATIONS:
             raise ValueError(f"hmc_adaptation: must be one of {list(HMC_ADAPTATIONS)}, got {self.hmc_adaptation!r}")
         if not isinstance(self.hmc_integrator, str) or self.hmc_integrator not in HMC_INTEGRATORS:

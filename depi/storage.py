@@ -96,6 +96,8 @@ LAYOUT_CHANGES = {
        "hmc_adaptation)",
     9: "a gradient kernel's checkpoint state holds the split integrator's centre (kernel/<name>/centre, "
        "metric_centre; hmc_integrator)",
+    10: "kernel hmc's checkpoint state holds its Laplace moves' proposal (kernel/hmc/move_factor, move_tune, "
+        "move_mean, move_m2; hmc_param_moves)",
 }
 LAYOUT_VERSION = max(LAYOUT_CHANGES)
 

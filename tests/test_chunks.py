@@ -35,6 +35,9 @@ KERNELS = [
     # the Gaussian-split integrator, its centre remade with the mass matrix (at 225)
     dict(kernel="hmc", burnin="relax", relax_starts=2, relax_ladder=3, relax_transitions=5, hmc_warmup=450,
          hmc_trajectory=0.9, hmc_metric_states=20, hmc_adaptation="dual-averaging", hmc_integrator="split"),
+    # two Laplace moves of the parameters before every transition, their proposal adapted across the chunks
+    dict(kernel="hmc", burnin="relax", relax_starts=2, relax_ladder=3, relax_transitions=5, hmc_warmup=450,
+         hmc_trajectory=0.9, hmc_metric_states=20, hmc_adaptation="dual-averaging", hmc_param_moves=2),
     # HMC in time blocks (13 rows in blocks of 4, 3 offsets), after the paper's burn-in and seeded by relaxations
     # with its Hessian remade from warm-up states
     dict(kernel="blocks", burnin="paper", anneal_sweeps=200, settle_sweeps=100, hmc_warmup=150,
@@ -47,7 +50,8 @@ KERNELS = [
 @pytest.mark.parametrize("kernel", KERNELS, ids=lambda k: f"{k['kernel']}-{k['burnin']}-{k.get('relax_transitions')}"
                          + ("-T" if k.get("hmc_trajectory") else "") + ("-metric" if k.get("hmc_metric_states") else "")
                          + ("-dual" if k.get("hmc_adaptation") == "dual-averaging" else "")
-                         + ("-split" if k.get("hmc_integrator") == "split" else ""))
+                         + ("-split" if k.get("hmc_integrator") == "split" else "")
+                         + ("-moves" if k.get("hmc_param_moves") else ""))
 def test_chunked_run_is_bit_identical(tmp_path, kernel):
     check_chunked_run(tmp_path, kernel)
 

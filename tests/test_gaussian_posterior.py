@@ -53,6 +53,11 @@ KERNELS["blocks"] = (dict(kernel="blocks", burnin="relax", relax_starts=2, hmc_w
 KERNELS["blocks_metric"] = (dict(KERNELS["blocks"][0], hmc_metric_states=20), 20_000)
 # The blocks' factors in float32, as a large problem keeps them (kept_band, forced).
 KERNELS["blocks_f32"] = KERNELS["blocks"]
+# Two Laplace moves of p before every HMC transition (hmc_param_moves, depi.kernels.laplace):
+# here the path's conditional mode is affine in p and its Hessian constant, so each move is
+# a random-walk Metropolis step on p's marginal with the path carried along exactly.
+KERNELS["hmc_moves"] = (dict(kernel="hmc", burnin="relax", relax_starts=2, hmc_warmup=1_000, hmc_trajectory=2.4,
+                             hmc_adaptation="dual-averaging", hmc_param_moves=2, thin=1), 20_000)
 
 
 # The action's weights: one number, or one per component (the paper's R_m(l), R_f(a)),
@@ -76,7 +81,7 @@ CASES += [("hmc_T", "per-component", "even"), ("hmc_T", "equal", "tail"), ("hmc_
           ("hmc_split", "per-component", "even"), ("hmc_split", "equal", "tail"),
           ("hmc_split_metric", "per-component", "even"), ("hmc_split_metric", "equal", "wide"),
           ("blocks", "per-component", "even"), ("blocks", "equal", "short_tail"), ("blocks_metric", "equal", "wide"),
-          ("blocks_f32", "per-component", "even")]
+          ("blocks_f32", "per-component", "even"), ("hmc_moves", "per-component", "even"), ("hmc_moves", "equal", "wide")]
 
 
 @pytest.fixture(scope="module", params=CASES, ids="-".join)

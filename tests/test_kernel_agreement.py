@@ -96,6 +96,10 @@ HMC_RECORD = 60_000  # transitions per chain
 # The Gaussian-split integrator (hmc_integrator: split), with the integration time and step
 # adaptation it needs (config.yaml's), compared with Metropolis in the same way.
 HMC_SPLIT = dict(HMC, hmc_trajectory=2.4, hmc_adaptation="dual-averaging", hmc_integrator="split")
+# Two Laplace moves of f before every transition (hmc_param_moves, depi.kernels.laplace): the
+# path carried along f's step through its conditional mode and Hessian, which here depend on
+# f (the model is quadratic in the path), so the move's Jacobian det L(f) / det L(f') is not 1.
+HMC_MOVES = dict(HMC, hmc_trajectory=2.4, hmc_adaptation="dual-averaging", hmc_param_moves=2)
 ALPHA = 1e-3  # family-wise false-alarm rate of the mean and RMS comparison
 INFLATE = 0.06  # power check: HMC spread 6 % wider
 COARSE = 1.5  # skewness and kurtosis: bound COARSE z* (their MCSEs are up to 1.5 x too small)
@@ -134,13 +138,14 @@ def run(seed: int = CHAIN_SEED) -> dict:
     twin, pb = problem()
     cfg = SamplerSettings(kernel="hmc", burnin="relax", relax_starts=RELAX_STARTS)
     path, params, actions = seed_by_relaxation(pb, cfg, np.random.default_rng(TWIN_SEED))
-    met_seeds, hmc_seeds, split_seeds = np.random.SeedSequence(seed).spawn(3)
+    met_seeds, hmc_seeds, split_seeds, moves_seeds = np.random.SeedSequence(seed).spawn(4)
     return dict(
         problem=pb, actions=actions, start_action=pb.action(path, params),
         truth_minimum=relax(pb, twin.truth, twin.params, method="lbfgs", gtol=1e-5).action,
         met=run_kernel(pb, (path, params), METROPOLIS, MET_RECORD, met_seeds.spawn(CHAINS)),
         hmc=run_kernel(pb, (path, params), HMC, HMC_RECORD, hmc_seeds.spawn(CHAINS)),
         split=run_kernel(pb, (path, params), HMC_SPLIT, HMC_RECORD, split_seeds.spawn(CHAINS)),
+        moves=run_kernel(pb, (path, params), HMC_MOVES, HMC_RECORD, moves_seeds.spawn(CHAINS)),
     )  # fmt: skip
 
 
@@ -185,12 +190,14 @@ def worst(z: dict, stats) -> str:
 @pytest.fixture(scope="module")
 def result():
     r = run()
-    met, hmc, split = r.pop("met"), r.pop("hmc"), r.pop("split")
+    met, hmc, split, moves = r.pop("met"), r.pop("hmc"), r.pop("split"), r.pop("moves")
     r["shapes"] = met.shape, hmc.shape
     est_met, r["est_hmc"] = estimates(met), estimates(hmc)
     r["z"] = z_scores(est_met, r["est_hmc"])
     r["z_split"] = z_scores(est_met, estimates(split))
     r["z_split_wide"] = z_scores(est_met, estimates(scaled(split, 1 + INFLATE), ["rms"]))
+    r["z_moves"] = z_scores(est_met, estimates(moves))
+    r["z_moves_wide"] = z_scores(est_met, estimates(scaled(moves, 1 + INFLATE), ["rms"]))
     r["z_wide"] = z_scores(est_met, estimates(scaled(hmc, 1 + INFLATE), ["rms"]))
     r["z_mirrored"] = z_scores(est_met, estimates(scaled(hmc, -1.0), ["skewness"]))
     r["bound"] = sidak_bound(2 * r["z"]["mean"].size)
@@ -227,6 +234,18 @@ def test_the_split_integrator_agrees_too(result):
     stats = ("skewness", "kurtosis")
     assert max_abs(z, stats) < COARSE * bound, f"max |z| = {max_abs(z, stats):.2f}: {worst(z, stats)}"
     wide = result["z_split_wide"]["rms"]
+    assert np.abs(wide).max() > bound + 2 and np.mean(np.abs(wide) > bound) > 0.5, np.sort(np.abs(wide))
+
+
+def test_the_laplace_moves_agree_too(result):
+    """HMC with two Laplace moves of f before every transition against Metropolis: the
+    same bounds, and a 6 % wider spread of its draws seen."""
+    z, bound = result["z_moves"], result["bound"]
+    stats = ("mean", "rms")
+    assert max_abs(z, stats) < bound, f"max |z| = {max_abs(z, stats):.2f} >= {bound:.2f}: {worst(z, stats)}"
+    stats = ("skewness", "kurtosis")
+    assert max_abs(z, stats) < COARSE * bound, f"max |z| = {max_abs(z, stats):.2f}: {worst(z, stats)}"
+    wide = result["z_moves_wide"]["rms"]
     assert np.abs(wide).max() > bound + 2 and np.mean(np.abs(wide) > bound) > 0.5, np.sort(np.abs(wide))
 
 

@@ -23,7 +23,7 @@ remade from the warm-up's sums by :func:`depi.burnin.averaged_preconditioner`), 
 kernel is its module and one line in :data:`KERNELS`.
 """
 
-from depi.kernels import action, blocks, hmc, mala, metropolis, record, rk4, tail
+from depi.kernels import action, blocks, hmc, laplace, mala, metropolis, record, rk4, tail
 
 #: The transition kernels by name (``sampler.kernel`` in the config).
 KERNELS = {k.NAME: k for k in (metropolis, hmc, mala, blocks)}
@@ -33,6 +33,7 @@ TEMPLATES = (
                 "gradient_into", "site_terms")),
     (record, ("count_whole_move", "record_energy", "record_step")),
     (tail, tail.TEMPLATES),
+    (laplace, laplace.TEMPLATES),
     *((k, k.TEMPLATES) for k in KERNELS.values()),
     (rk4, ("vector_field", "rk4_trajectory", "rk4_ensemble")),
 )

@@ -98,6 +98,14 @@ def band_order(reads: np.ndarray) -> tuple[np.ndarray, int]:
 def band_cholesky(band):
     """In place: the lower band of A (``band[i, j] = A[i, i - j]``) becomes that of L_A.
     Raises if A is not positive definite."""
+    if not band_cholesky_checked(band):
+        raise ValueError("band_cholesky: matrix is not positive definite")
+
+
+@jit
+def band_cholesky_checked(band):
+    """:func:`band_cholesky` returning whether A is positive definite (False: ``band`` is
+    left part-factored) instead of raising."""
     N, w1 = band.shape
     w = w1 - 1
     for i in range(N):
@@ -110,8 +118,9 @@ def band_cholesky(band):
                 band[i, i - j] = s / band[j, 0]
             else:
                 if not s > 0.0:
-                    raise ValueError("band_cholesky: matrix is not positive definite")
+                    return False
                 band[i, 0] = np.sqrt(s)
+    return True
 
 
 @jit

@@ -40,6 +40,11 @@ the start with the fresh momentum if rejected), as Stan and ArviZ define it. The
 recorder keeps H and a divergence flag beside every thinned sample
 (:func:`depi.kernels.record.record_energy`).
 
+With ``hmc_param_moves`` = n > 0, each transition starts with n Laplace moves of the
+parameters, the path carried along its conditional posterior (:mod:`depi.kernels.laplace`,
+exact on their own), whose proposal's state is the kernel state's ``move_*`` arrays; the
+energy H recorded is still the HMC part's.
+
 Divergence (:func:`hmc_diverging`): the energy error dH at the trajectory's end exceeds
 :data:`MAX_DELTA_H` = 1000 or is not finite (NaN: the model's values overflowed, or the
 unobserved tail could not be re-solved, :mod:`depi.kernels.tail`), NumPyro's rule for
@@ -64,6 +69,7 @@ from depi._jit import inline
 from depi.kernels.action import gradient_into
 from depi.kernels.banded import columns, rows_backward, solve_lower, solve_upper, times_upper
 from depi.kernels.common import GAUSSIAN, Leapfrog, Schedule
+from depi.kernels.laplace import ACCEPTED, TRIED, TUNE_SIZE, laplace_moves
 from depi.kernels.record import count_whole_move, record_energy, record_step
 from depi.kernels.tail import (
     head_rows,
@@ -122,12 +128,21 @@ class State(NamedTuple):
     # the warm-up's running sum of the states whose Hessians it averages (``hmc_metric_states``).
     centre: np.ndarray
     metric_centre: np.ndarray
+    # The Laplace moves' proposal (hmc_param_moves; depi.kernels.laplace; empty without):
+    # its factor F, its tuning (log scale, counts), the Welford mean and sums of squares of
+    # the warm-up's parameters.
+    move_factor: np.ndarray
+    move_tune: np.ndarray
+    move_mean: np.ndarray
+    move_m2: np.ndarray
 
 
 DIMS = {"step": ("scalar",), "accepted": ("scalar",), "band": ("site", "band"),
         "border": ("site_or_parameter", "parameter"), "energy": ("energy_sum",), "metric_band": ("site", "band"),
         "metric_border": ("site_or_parameter", "parameter"), "metric_count": ("scalar",),
-        "dual": ("dual_averaging",), "centre": ("site_or_parameter",), "metric_centre": ("site_or_parameter",)}  # fmt: skip
+        "dual": ("dual_averaging",), "centre": ("site_or_parameter",), "metric_centre": ("site_or_parameter",),
+        "move_factor": ("parameter", "parameter2"), "move_tune": ("move_tuning",), "move_mean": ("parameter",),
+        "move_m2": ("parameter", "parameter2")}  # fmt: skip
 
 #: Dual averaging's constants, Stan's defaults (Hoffman & Gelman 2014, section 3.2): the
 #: shrinkage gamma, the iteration offset t0 and the averaging's decay kappa.
@@ -135,10 +150,16 @@ DUAL_GAMMA, DUAL_T0, DUAL_KAPPA = 0.05, 10.0, 0.75
 
 
 def init(problem, settings) -> State:
-    """eps0 = ``hmc_step``; the mass matrix is built when the kernel's phase starts."""
+    """eps0 = ``hmc_step``; the mass matrix is built when the kernel's phase starts (and
+    the Laplace moves' proposal from it, where ``hmc_param_moves`` asks for them)."""
+    K = problem.K if int(getattr(settings, "hmc_param_moves", 0)) > 0 else 0
+    if K and head_rows(problem.target.mask) < problem.m + 1:
+        raise ValueError(f"hmc_param_moves: the Laplace moves need observations up to the window's end, but the last "
+                         f"is at row {head_rows(problem.target.mask) - 1} of {problem.m}; set hmc_param_moves: 0")  # fmt: skip
     return State(np.full(1, float(settings.hmc_step)), np.zeros(1, np.int64), np.zeros((0, 0)), np.zeros((0, 0)),
                  np.zeros(5), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(1, np.int64), np.zeros(4), np.zeros(0),
-                 np.zeros(0))  # fmt: skip
+                 np.zeros(0), np.zeros((K, K)), np.zeros(TUNE_SIZE if K else 0), np.zeros(K),
+                 np.zeros((K, K)))  # fmt: skip
 
 
 def find_step(problem, settings, path, params, state: State, rng, rows: int) -> None:
@@ -171,8 +192,11 @@ def end_adaptation(state: State) -> State:
 
 def tuning(settings, state: State) -> dict:
     """What the diagnostics check of this kernel (:func:`depi.diagnostics.kernel_warnings`)."""
+    tune = state.move_tune
+    moves = float(tune[TRIED] and tune[ACCEPTED] / tune[TRIED]) if tune.size and tune[TRIED] > 0 else None
     return {"initial_step": float(settings.hmc_step), "target_accept": float(settings.hmc_target_accept),
-            "step": float(state.step[0]), "energy": np.asarray(state.energy, dtype=float)}  # fmt: skip
+            "step": float(state.step[0]), "energy": np.asarray(state.energy, dtype=float),
+            "move_accept": moves}  # fmt: skip
 
 
 def describe(settings) -> str:
@@ -183,6 +207,11 @@ def describe(settings) -> str:
                   "last observation)" if settings.hmc_integrator == "split" else "")
     steps = gradient_settings(settings, settings.hmc_leapfrog, settings.hmc_trajectory,
                               "step" if integrator else "leapfrog step")  # fmt: skip
+    moves = int(getattr(settings, "hmc_param_moves", 0))
+    if moves:
+        integrator += (f"; before every transition {moves} Laplace move{'s' if moves != 1 else ''} of the parameters "
+                       "(a random-walk step, adapted in the warm-up, that carries the path along its conditional "
+                       "posterior's Gaussian approximation; exact)")  # fmt: skip
     return ("Hamiltonian Monte Carlo, " + steps + integrator + "; where the window runs past the last observation, the mass matrix covers the rows up to it and the "
             "rows after it are sampled in their model-error coordinates (each transition: HMC on the rest with the "
             "tail's residuals fixed, then the residuals drawn afresh, both exact)")  # fmt: skip
@@ -252,7 +281,9 @@ def run(kernels, target, settings, sched, path, params, state, rng, s0, n, rec) 
     With an unobserved tail the transition is :func:`hmc_tail_run`'s."""
     rows = head_rows(target.mask)
     if rows == path.shape[0]:
-        kernels.hmc_run(path, params, state, target, sched, leapfrog(settings), rng, s0, n, rec)
+        moves = int(settings.hmc_param_moves) if settings.kernel == NAME else 0
+        kernels.hmc_run(path, params, state, target, sched, leapfrog(settings), rng, s0, n, rec, moves,
+                        state.band.shape[1] - 1)  # fmt: skip
     else:
         kernels.hmc_tail_run(path, params, state, target, head_target(target, rows), sched,
                              leapfrog(settings, tail=True), rng, s0, n, rec)  # fmt: skip
@@ -704,13 +735,17 @@ def hmc_energy(state, rec, s, h):
         e[0] = n
 
 
-def hmc_run(path, params, state, target, sched, leap, rng, s0, n_iter, rec):
+def hmc_run(path, params, state, target, sched, leap, rng, s0, n_iter, rec, moves, w):
     """Transitions s0 .. s0 + n_iter - 1, recorded: ``path``, ``params``, ``state`` and
-    ``rec`` in place."""
+    ``rec`` in place; each starts with ``moves`` Laplace moves (:mod:`depi.kernels.laplace`;
+    ``w``: the band's lower bandwidth)."""
     m1, D = path.shape
     work = hmc_workspace(m1, D, params.shape[0], target.reads.shape[1], state.band, state.border)
     hmc_start(path, params, target, work)
     for s in range(s0, s0 + n_iter):
+        if moves > 0:
+            laplace_moves(path, params, state, target, moves, sched.adapt, s >= rec.record_from, rng, w)
+            hmc_start(path, params, target, work)
         accepted, diverging, alpha = hmc_transition(path, params, state, target, leap, rng, work)
         count_whole_move(rec.acc_window, accepted)
         hmc_adapt(state, sched, s, accepted, alpha, leap.max_step)

@@ -215,6 +215,11 @@ properties:
         exclusiveMaximum: 1
         default: 0
         description: "kernels hmc, mala, blocks: 0: the mass matrix's factor is the whole band; d > 0 (config.yaml: 0.01): it leaves out the band's entries between components more than s positions apart within a time row, for the smallest s with every entry left out below d of its diagonal scale, so that its solves grow as N and not N D on a model whose components couple locally (the factor of another mass matrix near the Gauss-Newton Hessian: HMC stays exact); where no such s exists (D of 20 or so) the whole band is kept (README: The mass matrix)"
+      hmc_param_moves:
+        type: integer
+        minimum: 0
+        default: 0
+        description: "kernel hmc: n > 0 Laplace moves before every transition: random-walk steps of the parameters that carry the path along its conditional posterior's Gaussian approximation (damped Gauss-Newton to the path's conditional minimum, from the mass matrix's centre), exact on their own, the proposal adapted in the warm-up only (README: The neuron model); 0 (config.yaml): none. Not with a window past the last observation"
       hmc_adaptation:
         type: string
         default: windows

@@ -1,0 +1,231 @@
+"""The parameters' Laplace move (``hmc_param_moves``): a random-walk step of the
+parameters that carries the path along its conditional posterior, exactly.
+
+For parameters p let xhat(p) be the path that damped Gauss-Newton reaches from a fixed
+reference path r (the HMC mass matrix's centre) on A0(., p), and L(p) the Cholesky
+factor of the Gauss-Newton Hessian of A0 in the path at (xhat(p), p)
+(:func:`conditional_mode`). Write the chain's path as x = xhat(p) + L(p)^-T z. A move
+draws p' = p + s F xi (xi standard normal; F, the proposal's factor, and s, its scale,
+adapted in the warm-up) and keeps z: x' = xhat(p') + L(p')^-T z. Given the step, the map
+(p, x) -> (p', x') is undone by the opposite step, which is as likely, and its Jacobian
+determinant is det L(p) / det L(p'), so accepting with probability
+
+    min(1, exp(A0(x, p) - A0(x', p')) det L(p) / det L(p'))
+
+leaves exp(-A0) invariant, whatever xhat and L are, as long as they are functions of p
+alone: hence the fixed reference and a deterministic iteration. A proposal outside the
+parameters' bounds, or where the iteration fails, is rejected. Where the path's
+conditional posterior is the Gaussian with mean xhat(p) and precision L L^T, the ratio is
+that of the parameters' marginal posterior, so the parameters take random-walk steps on
+their marginal, and the path follows each step through the model: the spike times of
+the neuron model, which no fixed mass matrix's linear regression of the path on the
+parameters carries (README: The neuron model).
+
+The adaptation (the warm-up only; the recorded kernel is fixed): the scale s by
+Robbins-Monro towards acceptance :data:`TARGET_ACCEPT`, and F, first the inverse
+transpose of the mass matrix's factor of the parameters' marginal precision, then every
+:data:`REFRESH` moves the Cholesky factor of the covariance of the parameters after
+every move so far (Welford sums), once there are :data:`MIN_DRAWS` times K of them.
+"""
+
+import numpy as np
+
+from depi.kernels.banded import (
+    band_cholesky_checked,
+    band_solve_lower,
+    band_solve_upper,
+    columns,
+    rows_backward,
+)
+
+TEMPLATES = ("path_action", "conditional_mode", "laplace_moves", "adapt_proposal")
+
+#: Random-walk Metropolis' optimal acceptance in many dimensions (Roberts, Gelman &
+#: Gilks 1997), the scale's adaptation target.
+TARGET_ACCEPT = 0.234
+#: The proposal's factor is remade from the draws' covariance every this many moves of the
+#: warm-up, once there are MIN_DRAWS K draws.
+REFRESH = 50
+MIN_DRAWS = 4
+#: Damped Gauss-Newton: at most this many iterations, each a step halved up to
+#: MAX_HALVINGS times until A0 decreases, stopping where the Newton decrement
+#: g^T A^-1 g / 2 is below DECREMENT (in units of A0).
+MAX_ITER = 50
+MAX_HALVINGS = 30
+DECREMENT = 1e-8
+#: ``tune``: log s, the moves of the warm-up so far, accepted and tried while recording,
+#: the Welford count, whether F has been set.
+LOG_SCALE, MOVES, ACCEPTED, TRIED, COUNT, READY = range(6)
+TUNE_SIZE = 6
+
+
+def path_action(path, params, target, Fc, g):
+    """A0 at (path, params) (fills the work arrays ``Fc``, ``g``)."""
+    fill_cache(path, params, target.u, target.reads, target.hdt, Fc, g)  # noqa: F821  (a template)
+    return measurement_total(path, target.y, target.mask, target.Rm, target.kind) + model_total(g, target.Rf, target.wf)  # noqa: F821
+
+
+def conditional_mode(ref, params, target, x, band, border, C, work):
+    """Damped Gauss-Newton on A0(., params) from ``ref`` into ``x``; on return ``band``
+    holds the factor L of the path's Gauss-Newton Hessian at (x, params). Returns (ok,
+    log det L, A0 at x); ok is False where a Hessian is not positive definite or A0 is not
+    finite. ``work``: (Fc, g, dx, dp, gpath, gparams, trial, v) as :func:`laplace_moves`
+    makes them."""
+    Fc, g, dx, dp, gpath, gparams, trial, v = work
+    m1, D = x.shape
+    order = target.order
+    x[:, :] = ref
+    a = path_action(x, params, target, Fc, g)
+    if not np.isfinite(a):
+        return False, 0.0, a
+    for it in range(MAX_ITER + 1):
+        gauss_newton(x, params, target, 0.0, band, border, C)  # noqa: F821  (a template)
+        if not band_cholesky_checked(band):
+            return False, 0.0, a
+        if it == MAX_ITER:
+            break
+        gradient_into(x, params, target, Fc, g, dx, dp, gpath, gparams)  # noqa: F821
+        for n in range(m1):
+            for b in range(D):
+                v[n * D + order[b]] = gpath[n, b]
+        band_solve_lower(columns(band), v)
+        decrement = 0.0
+        for i in range(v.shape[0]):
+            decrement += v[i] * v[i]
+        if 0.5 * decrement < DECREMENT:
+            break
+        band_solve_upper(rows_backward(band), v)
+        t = 1.0
+        accepted = False
+        for _ in range(MAX_HALVINGS):
+            for n in range(m1):
+                for b in range(D):
+                    trial[n, b] = x[n, b] - t * v[n * D + order[b]]
+            a_new = path_action(trial, params, target, Fc, g)
+            if a_new < a:
+                accepted = True
+                break
+            t *= 0.5
+        if not accepted:
+            break
+        x[:, :] = trial
+        a = a_new
+    logdet = 0.0
+    for i in range(band.shape[0]):
+        logdet += np.log(band[i, 0])
+    return True, logdet, a
+
+
+def laplace_moves(path, params, state, target, n_moves, adapt, recording, rng, w):
+    """``n_moves`` Laplace moves of (path, params), in place (the module's docstring; ``w``:
+    the band's lower bandwidth, :attr:`depi.problem.Problem.band`);
+    with ``adapt``, the proposal adapts (``state.move_tune``, ``move_factor``,
+    ``move_mean``, ``move_m2``); with ``recording``, the acceptance is counted."""
+    m1, D = path.shape
+    K = params.shape[0]
+    N = m1 * D
+    order = target.order
+    tune, F = state.move_tune, state.move_factor
+    w1 = w + 1
+    if tune[READY] == 0.0:
+        # F: the inverse transpose of the mass matrix's factor of the parameters' marginal precision
+        LS = np.empty((K, K))
+        for k in range(K):
+            for l in range(K):
+                LS[k, l] = state.border[N + k, l] if l <= k else 0.0
+        F[:, :] = np.linalg.inv(LS).T
+        tune[LOG_SCALE] = np.log(2.38 / np.sqrt(K))
+        tune[READY] = 1.0
+    ref = np.empty((m1, D))
+    for n in range(m1):
+        for b in range(D):
+            ref[n, b] = state.centre[n * D + order[b]]
+    R = target.reads.shape[1]
+    work = (np.empty((m1, D)), np.empty((m1 - 1, D)), np.empty(R), np.empty(K), np.empty((m1, D)), np.empty(K),
+            np.empty((m1, D)), np.empty(N))  # fmt: skip
+    Fc, g = work[0], work[1]
+    border, C = np.empty((N + K, K)), np.empty((K, K))
+    xh, L = np.empty((m1, D)), np.empty((N, w1))
+    xh1, L1 = np.empty((m1, D)), np.empty((N, w1))
+    ok, logdet, _ = conditional_mode(ref, params, target, xh, L, border, C, work)
+    if not ok:
+        return
+    # z = L^T (x - xhat) in the band's order
+    d = np.empty(N)
+    for n in range(m1):
+        for b in range(D):
+            d[n * D + order[b]] = path[n, b] - xh[n, b]
+    z = np.empty(N)
+    for j in range(N):
+        s = 0.0
+        for i in range(j, min(N, j + w1)):
+            s += L[i, i - j] * d[i]
+        z[j] = s
+    a_cur = path_action(path, params, target, Fc, g)
+    p1 = np.empty(K)
+    x1 = np.empty((m1, D))
+    xi = np.empty(K)
+    for _ in range(n_moves):
+        for k in range(K):
+            xi[k] = rng.standard_normal()
+        log_u = np.log(rng.random())
+        scale = np.exp(tune[LOG_SCALE])
+        inside = True
+        for k in range(K):
+            s = 0.0
+            for l in range(K):
+                s += F[k, l] * xi[l]
+            p1[k] = params[k] + scale * s
+            if not (target.lo[k] <= p1[k] <= target.hi[k]):
+                inside = False
+        alpha = 0.0
+        accepted = False
+        if inside:
+            ok, logdet1, _ = conditional_mode(ref, p1, target, xh1, L1, border, C, work)
+            if ok:
+                v = z.copy()
+                band_solve_upper(rows_backward(L1), v)
+                for n in range(m1):
+                    for b in range(D):
+                        x1[n, b] = xh1[n, b] + v[n * D + order[b]]
+                a_new = path_action(x1, p1, target, Fc, g)
+                log_alpha = a_cur - a_new + logdet - logdet1
+                if np.isfinite(log_alpha):
+                    alpha = 1.0 if log_alpha >= 0.0 else np.exp(log_alpha)
+                    if log_u < log_alpha:
+                        accepted = True
+                        path[:, :] = x1
+                        params[:] = p1
+                        xh[:, :] = xh1
+                        L[:, :] = L1
+                        logdet = logdet1
+                        a_cur = a_new
+        if recording:
+            tune[TRIED] += 1.0
+            tune[ACCEPTED] += 1.0 if accepted else 0.0
+        if adapt:
+            adapt_proposal(params, state, alpha)
+
+
+def adapt_proposal(params, state, alpha):
+    """One warm-up move's adaptation (the module's docstring), in place."""
+    tune, F, mean, m2 = state.move_tune, state.move_factor, state.move_mean, state.move_m2
+    K = params.shape[0]
+    tune[MOVES] += 1.0
+    tune[LOG_SCALE] += (alpha - TARGET_ACCEPT) / np.sqrt(tune[MOVES])
+    tune[COUNT] += 1.0
+    n = tune[COUNT]
+    delta = params - mean
+    mean += delta / n
+    for k in range(K):
+        for l in range(K):
+            m2[k, l] += delta[k] * (params[l] - mean[l])
+    if n >= MIN_DRAWS * K and int(tune[MOVES]) % REFRESH == 0:
+        cov = m2 / (n - 1.0)
+        ridge = 1e-12 * np.trace(cov) / K
+        ok = ridge > 0.0
+        for k in range(K):
+            ok = ok and cov[k, k] > 0.0
+            cov[k, k] += ridge
+        if ok:
+            F[:, :] = np.linalg.cholesky(cov)

@@ -1,0 +1,176 @@
+"""The parameters' Laplace move (``hmc_param_moves``, depi.kernels.laplace): its
+conditional mode and factor against NumPy, and the settings it refuses. That the moves
+keep the posterior is tested with the chains: the exactly Gaussian posterior
+(test_gaussian_posterior.py), Metropolis on a non-Gaussian one (test_kernel_agreement.py)
+and chunked runs (test_chunks.py)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from conftest import random_problem
+
+from depi.gauss_newton import gauss_newton_matrix, to_band
+from depi.kernels import hmc, laplace
+from depi.problem import Problem
+from depi.relax import relax
+from depi.sampler import SamplerSettings
+
+
+def work(problem: Problem):
+    m1, D, K = problem.m + 1, problem.D, problem.K
+    N, w = m1 * D, problem.band[1]
+    arrays = (np.empty((m1, D)), np.empty((m1 - 1, D)), np.empty(problem.target.reads.shape[1]), np.empty(K),
+              np.empty((m1, D)), np.empty(K), np.empty((m1, D)), np.empty(N))  # fmt: skip
+    return np.empty((m1, D)), np.empty((N, w + 1)), np.empty((N + K, K)), np.empty((K, K)), arrays
+
+
+def mode(problem, ref, params):
+    x, band, border, C, arrays = work(problem)
+    ok, logdet, a = problem.model.kernels.conditional_mode(ref, np.asarray(params, float), problem.target, x, band,
+                                                           border, C, arrays)  # fmt: skip
+    return ok, x, band, logdet, a
+
+
+@pytest.fixture(scope="module")
+def lorenz():
+    """A Lorentzian Lorenz96 problem (the path's Hessian depends on the path), its
+    minimum, and a reference path off it."""
+    problem = random_problem("lorenz96", 6, 10, 3, measurement="lorentzian", Rf=50.0, frac=0.6)
+    rng = np.random.default_rng(0)
+    start = rng.normal(0.0, 3.0, (problem.m + 1, problem.D))
+    r = relax(problem, start, [8.0], method="gn", gtol=1e-6)
+    return problem, r, r.path + 0.05 * rng.standard_normal(r.path.shape)
+
+
+def test_conditional_mode_is_the_paths_minimum_given_the_parameters(lorenz):
+    problem, r, ref = lorenz
+    p = r.params * 1.02
+    ok, x, band, logdet, a = mode(problem, ref, p)
+    assert ok
+    a0, gpath, _ = problem.gradient(x, p)
+    assert a == pytest.approx(a0, rel=1e-12)
+    assert a0 < problem.action(ref, p)
+    # the path's gradient vanishes there, in the metric of the Hessian (the Newton decrement)
+    H = dense_path_hessian(problem, x, p)
+    decrement = 0.5 * gpath.ravel() @ np.linalg.solve(H, gpath.ravel())
+    assert decrement < laplace.DECREMENT
+    # and the Gauss-Newton step from there lowers A0 by no more than about that (the
+    # Lorentzian's curvature is not the Gauss-Newton one, hence the factor)
+    step = np.linalg.solve(H, gpath.ravel()).reshape(x.shape)
+    assert problem.action(x - step, p) >= a0 - 10 * laplace.DECREMENT
+
+
+def test_the_factor_and_log_determinant_are_those_of_the_paths_gauss_newton_hessian(lorenz):
+    problem, r, ref = lorenz
+    p = r.params * 0.97
+    ok, x, band, logdet, _ = mode(problem, ref, p)
+    assert ok
+    H = dense_path_hessian(problem, x, p)
+    sign, expected = np.linalg.slogdet(H)
+    assert sign == 1.0 and logdet == pytest.approx(0.5 * expected, rel=1e-12, abs=1e-9)
+    N = H.shape[0]
+    L = np.zeros((N, N))
+    for i in range(N):
+        for d in range(band.shape[1]):
+            if i - d >= 0:
+                L[i, i - d] = band[i, d]
+    idx = to_band(problem)[:N]
+    np.testing.assert_allclose((L @ L.T)[np.ix_(idx, idx)], H, rtol=1e-10, atol=1e-10 * np.abs(H).max())
+
+
+def test_the_mode_is_a_function_of_the_parameters_alone(lorenz):
+    """The move is exact only if xhat(p) and L(p) do not depend on where the chain is:
+    the same reference gives the same bits, and the parameters change the result."""
+    problem, r, ref = lorenz
+    p = r.params * 1.01
+    first, again = mode(problem, ref, p), mode(problem, ref.copy(), p.copy())
+    for a, b in zip(first[1:], again[1:]):
+        np.testing.assert_array_equal(a, b)
+    other = mode(problem, ref, r.params * 0.99)
+    assert np.abs(other[1] - first[1]).max() > 1e-6
+
+
+def test_a_parameter_with_no_positive_definite_hessian_is_refused_not_raised():
+    """A path the data and the model leave unconstrained (an unobserved component with
+    no model weight on it cannot happen, so: a Hessian made indefinite by hand) makes
+    the checked factorisation return False, and band_cholesky raise as before."""
+    from depi.kernels.banded import band_cholesky, band_cholesky_checked
+
+    band = np.array([[1.0, 0.0], [1.0, 2.0], [1.0, 3.0]])  # [[1, 2, 0], [2, 1, 3], [0, 3, 1]]: indefinite
+    assert not band_cholesky_checked(band.copy())
+    with pytest.raises(ValueError, match="not positive definite"):
+        band_cholesky(band.copy())
+    good = np.array([[4.0, 0.0], [5.0, 1.0], [6.0, 1.0]])
+    a, b = good.copy(), good.copy()
+    assert band_cholesky_checked(a)
+    band_cholesky(b)
+    np.testing.assert_array_equal(a, b)
+
+
+def dense_path_hessian(problem, path, params):
+    """The Gauss-Newton Hessian of A0 in the path, dense, in the path's natural order."""
+    band, _ = gauss_newton_matrix(problem, path, params)
+    N = band.shape[0]
+    H = np.zeros((N, N))
+    for i in range(N):
+        for d in range(band.shape[1]):
+            if i - d >= 0:
+                H[i, i - d] = H[i - d, i] = band[i, d]
+    idx = to_band(problem)[:N]
+    return H[np.ix_(idx, idx)]
+
+
+def test_settings_name_the_field():
+    with pytest.raises(ValueError, match="hmc_param_moves"):
+        SamplerSettings(hmc_param_moves=-1)
+    with pytest.raises(ValueError, match="hmc_param_moves: the Laplace moves are kernel hmc's, not mala's"):
+        SamplerSettings(kernel="mala", hmc_param_moves=2)
+    with pytest.raises(ValueError, match="hmc_param_moves: the Laplace moves are kernel hmc's, not metropolis's"):
+        SamplerSettings(kernel="metropolis", hmc_param_moves=2)
+
+
+def test_a_window_past_the_data_is_refused_by_name():
+    problem = random_problem("lorenz96", 6, 10, 3)
+    mask = problem.obs.mask.copy()
+    mask[-3:] = False
+    y = np.where(mask, problem.obs.y, np.nan)
+    tailed = dataclasses.replace(problem, obs=dataclasses.replace(problem.obs, y=y, mask=mask))
+    settings = SamplerSettings(kernel="hmc", hmc_param_moves=1)
+    with pytest.raises(ValueError, match="hmc_param_moves: the Laplace moves need observations up to the window's end"):
+        hmc.init(tailed, settings)
+    state = hmc.init(problem, settings)
+    assert state.move_factor.shape == (1, 1) and state.move_tune.shape == (laplace.TUNE_SIZE,)
+    assert hmc.init(problem, SamplerSettings(kernel="hmc")).move_factor.size == 0
+
+
+def test_the_moves_run_adapt_in_the_warm_up_and_are_counted_while_recording(lorenz):
+    from depi.sampler import init_state, sample
+
+    problem, r, _ = lorenz
+    settings = SamplerSettings(kernel="hmc", burnin="relax", relax_starts=1, relax_ladder=3, relax_transitions=0,
+                               hmc_warmup=100, hmc_trajectory=0.9, hmc_adaptation="dual-averaging",
+                               hmc_param_moves=2, thin=1)  # fmt: skip
+    state = init_state(problem, settings, 5)
+    state.path, state.params = r.path.copy(), r.params.copy()
+    before = state.kernels["hmc"].move_factor.copy()
+    sample(problem, settings, state, settings.burnin_sweeps + 40)
+    k = state.kernels["hmc"]
+    tune = k.move_tune
+    assert tune[laplace.READY] == 1.0
+    assert tune[laplace.MOVES] == 2 * 100 and tune[laplace.COUNT] == 2 * 100  # the warm-up's moves only
+    assert tune[laplace.TRIED] == 2 * 40 and 0 < tune[laplace.ACCEPTED] < tune[laplace.TRIED]
+    # the factor: at first the mass matrix's, then (at the warm-up's last move, the 200th) the
+    # sd of the parameter over the warm-up's moves
+    assert np.all(before == 0.0)
+    assert k.move_factor[0, 0] == pytest.approx(np.sqrt(k.move_m2[0, 0] / (tune[laplace.COUNT] - 1)), rel=1e-9)
+
+
+def test_the_summary_warns_where_the_moves_acceptance_is_far_from_its_target():
+    from depi.diagnostics import ACCEPT_TOLERANCE, move_warnings
+
+    assert move_warnings([0.23, 0.3, None]) == []  # None: no move recorded in that chain
+    ok = laplace.TARGET_ACCEPT + 0.9 * ACCEPT_TOLERANCE
+    assert move_warnings([0.2, ok]) == []
+    (w,) = move_warnings([0.2, 0.02, 0.9])
+    assert "chain(s) [1, 2]" in w and "[0.02, 0.9]" in w and "hmc_param_moves" in w
