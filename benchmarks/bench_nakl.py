@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import multiprocessing
 import time
 from pathlib import Path
 
@@ -41,6 +42,7 @@ from depi.experiment import make_problem, twin_data
 from depi.forecast import forecast
 from depi.guard import overlaid
 from depi.kernels import KERNELS
+from depi.kernels.laplace import ACCEPTED, TRIED
 from depi.moments import Moments
 from depi.relax import relax
 from depi.sampler import ChainState, sample
@@ -50,6 +52,13 @@ from depi.schedule import phases
 def spike_times(t, V, threshold=0.0):
     up = np.flatnonzero((V[:-1] < threshold) & (V[1:] >= threshold))
     return t[up] + (threshold - V[up]) / (V[up + 1] - V[up]) * (t[up + 1] - t[up])
+
+
+_RUN_CHAIN = None
+
+
+def _run_chain(c):
+    return _RUN_CHAIN(c)
 
 
 def main() -> None:
@@ -64,6 +73,7 @@ def main() -> None:
                     help="hmc_metric_states (default: the config's; 0: the Hessian at the minimum throughout)")
     ap.add_argument("--chains", type=int, default=1, help="chains from the same start (R-hat over them)")
     ap.add_argument("--param-moves", type=int, default=None, help="hmc_param_moves (default: the config's)")
+    ap.add_argument("--jobs", type=int, default=1, help="chains run at once (forked processes)")
     args = ap.parse_args()
     root = Path(__file__).resolve().parents[1]
     raw = overlaid(root / "config/config.yaml", [args.config])  # what snakemake --configfile runs
@@ -96,9 +106,7 @@ def main() -> None:
         out["seeding_seconds_per_start"] = (time.perf_counter() - t0) / args.starts
         print(f"seeding: A0 {out['seeding_A0']} ({out['seeding_seconds_per_start']:.0f} s per start)", flush=True)
 
-    names = dict.fromkeys(p.kernel for p in phases(settings))
-    chains = []
-    for c in range(max(1, args.chains)):
+    def run_chain(c):
         rng = np.random.Generator(np.random.PCG64(2 + c))
         chain = ChainState(path=near.path.copy(), params=near.params.copy(), accept_window=np.zeros(6, np.int64),
                            sweep=0, rng_state=rng.bit_generator.state,
@@ -109,14 +117,26 @@ def main() -> None:
         seconds = time.perf_counter() - t0
         kept = chain_trace.trace_sweep >= settings.burnin_sweeps
         tune = chain.kernels["hmc"].move_tune if "hmc" in chain.kernels else np.zeros(0)
-        chains.append({"seconds": seconds, "acceptance": float(np.nanmean(chain_trace.accept[kept, 0])),
-                       "move_acceptance": float(tune[3] and tune[2] / tune[3]) if tune.size else None,
-                       "params": chain_trace.params[kept]})  # fmt: skip
-        print(f"chain {c}: {seconds:.0f} s, acceptance {chains[-1]['acceptance']:.2f}, Laplace moves' acceptance "
-              f"{chains[-1]['move_acceptance']}", flush=True)  # fmt: skip
-        if c == 0:
-            state, trace = chain, chain_trace
-            out["sampling_seconds"] = seconds
+        info = {"seconds": seconds, "acceptance": float(np.nanmean(chain_trace.accept[kept, 0])),
+                "move_acceptance": float(tune[TRIED] and tune[ACCEPTED] / tune[TRIED]) if tune.size else None,
+                "step": float(chain.kernels["hmc"].step[0]) if "hmc" in chain.kernels else None,
+                "params": chain_trace.params[kept]}  # fmt: skip
+        print(f"chain {c}: {seconds:.0f} s, acceptance {info['acceptance']:.2f}, Laplace moves' acceptance "
+              f"{info['move_acceptance']}", flush=True)  # fmt: skip
+        return info, chain, chain_trace
+
+    names = dict.fromkeys(p.kernel for p in phases(settings))
+    n_chains = max(1, args.chains)
+    if args.jobs > 1 and n_chains > 1:
+        global _RUN_CHAIN
+        _RUN_CHAIN = run_chain  # the forked workers inherit it
+        with multiprocessing.get_context("fork").Pool(min(args.jobs, n_chains)) as pool:
+            results = pool.map(_run_chain, range(n_chains))
+    else:
+        results = [run_chain(c) for c in range(n_chains)]
+    chains = [info for info, _, _ in results]
+    _, state, trace = results[0]
+    out["sampling_seconds"] = chains[0]["seconds"]
     draws = np.stack([c.pop("params") for c in chains]).transpose(2, 0, 1)  # (K, chain, draw)
     out["chains"] = chains
     out["ess_bulk"] = dict(zip(problem.model.param_names, np.round(ess_bulk(draws), 1).tolist()))

@@ -21,11 +21,14 @@ their marginal, and the path follows each step through the model: the spike time
 the neuron model, which no fixed mass matrix's linear regression of the path on the
 parameters carries (README: The neuron model).
 
-The adaptation (the warm-up only; the recorded kernel is fixed): the scale s by
-Robbins-Monro towards acceptance :data:`TARGET_ACCEPT`, and F, first the inverse
-transpose of the mass matrix's factor of the parameters' marginal precision, then every
-:data:`REFRESH` moves the Cholesky factor of the covariance of the parameters after
-every move so far (Welford sums), once there are :data:`MIN_DRAWS` times K of them.
+The adaptation (the warm-up only; the recorded kernel is fixed): F is first the inverse
+transpose of the mass matrix's factor of the parameters' marginal precision, then, after
+:data:`REFRESH` moves and again each time the warm-up's moves have doubled, the Cholesky
+factor of the covariance of the parameters after every move so far (Welford sums), once
+there are :data:`MIN_DRAWS` times K of them; the scale s adapts by Robbins-Monro towards
+acceptance :data:`TARGET_ACCEPT` with a gain 1 / sqrt(t), t counting the moves since F was
+last remade, so that it settles again to each new F. (With the gain never restarted, one
+of two NaKL chains ended its warm-up at a scale that recorded acceptance 0.61.)
 """
 
 import numpy as np
@@ -43,8 +46,8 @@ TEMPLATES = ("path_action", "conditional_mode", "laplace_moves", "adapt_proposal
 #: Random-walk Metropolis' optimal acceptance in many dimensions (Roberts, Gelman &
 #: Gilks 1997), the scale's adaptation target.
 TARGET_ACCEPT = 0.234
-#: The proposal's factor is remade from the draws' covariance every this many moves of the
-#: warm-up, once there are MIN_DRAWS K draws.
+#: The proposal's factor is remade from the draws' covariance after this many moves of the
+#: warm-up and then whenever their number has doubled, once there are MIN_DRAWS K draws.
 REFRESH = 50
 MIN_DRAWS = 4
 #: Damped Gauss-Newton: at most this many iterations, each a step halved up to
@@ -54,9 +57,10 @@ MAX_ITER = 50
 MAX_HALVINGS = 30
 DECREMENT = 1e-8
 #: ``tune``: log s, the moves of the warm-up so far, accepted and tried while recording,
-#: the Welford count, whether F has been set.
-LOG_SCALE, MOVES, ACCEPTED, TRIED, COUNT, READY = range(6)
-TUNE_SIZE = 6
+#: the Welford count, whether F has been set, the moves since F was last set, and the
+#: warm-up move at which F is next remade.
+LOG_SCALE, MOVES, ACCEPTED, TRIED, COUNT, READY, SINCE, NEXT = range(8)
+TUNE_SIZE = 8
 
 
 def path_action(path, params, target, Fc, g):
@@ -136,6 +140,7 @@ def laplace_moves(path, params, state, target, n_moves, adapt, recording, rng, w
         F[:, :] = np.linalg.inv(LS).T
         tune[LOG_SCALE] = np.log(2.38 / np.sqrt(K))
         tune[READY] = 1.0
+        tune[NEXT] = REFRESH
     ref = np.empty((m1, D))
     for n in range(m1):
         for b in range(D):
@@ -212,7 +217,8 @@ def adapt_proposal(params, state, alpha):
     tune, F, mean, m2 = state.move_tune, state.move_factor, state.move_mean, state.move_m2
     K = params.shape[0]
     tune[MOVES] += 1.0
-    tune[LOG_SCALE] += (alpha - TARGET_ACCEPT) / np.sqrt(tune[MOVES])
+    tune[SINCE] += 1.0
+    tune[LOG_SCALE] += (alpha - TARGET_ACCEPT) / np.sqrt(tune[SINCE])
     tune[COUNT] += 1.0
     n = tune[COUNT]
     delta = params - mean
@@ -220,7 +226,10 @@ def adapt_proposal(params, state, alpha):
     for k in range(K):
         for l in range(K):
             m2[k, l] += delta[k] * (params[l] - mean[l])
-    if n >= MIN_DRAWS * K and int(tune[MOVES]) % REFRESH == 0:
+    if tune[MOVES] >= tune[NEXT]:
+        tune[NEXT] = 2.0 * tune[MOVES]
+        if n < MIN_DRAWS * K:
+            return
         cov = m2 / (n - 1.0)
         ridge = 1e-12 * np.trace(cov) / K
         ok = ridge > 0.0
@@ -229,3 +238,4 @@ def adapt_proposal(params, state, alpha):
             cov[k, k] += ridge
         if ok:
             F[:, :] = np.linalg.cholesky(cov)
+            tune[SINCE] = 0.0
