@@ -228,24 +228,24 @@ def test_means_and_rms_agree_within_monte_carlo_error(result):
 def test_the_split_integrator_agrees_too(result):
     """HMC with the Gaussian-split integrator against Metropolis: means and RMS within the
     same bound, skewness and kurtosis coarsely, and a 6 % wider spread of its draws seen."""
-    z, bound = result["z_split"], result["bound"]
-    stats = ("mean", "rms")
-    assert max_abs(z, stats) < bound, f"max |z| = {max_abs(z, stats):.2f} >= {bound:.2f}: {worst(z, stats)}"
-    stats = ("skewness", "kurtosis")
-    assert max_abs(z, stats) < COARSE * bound, f"max |z| = {max_abs(z, stats):.2f}: {worst(z, stats)}"
-    wide = result["z_split_wide"]["rms"]
-    assert np.abs(wide).max() > bound + 2 and np.mean(np.abs(wide) > bound) > 0.5, np.sort(np.abs(wide))
+    assert_agrees(result, "split")
 
 
 def test_the_laplace_moves_agree_too(result):
     """HMC with two Laplace moves of f before every transition against Metropolis: the
     same bounds, and a 6 % wider spread of its draws seen."""
-    z, bound = result["z_moves"], result["bound"]
+    assert_agrees(result, "moves")
+
+
+def assert_agrees(result, name: str) -> None:
+    """Another HMC variant's z's (``z_<name>``) against Metropolis: means and RMS within
+    the bound, skewness and kurtosis coarsely, and its draws spread 6 % wider detected."""
+    z, bound = result[f"z_{name}"], result["bound"]
     stats = ("mean", "rms")
     assert max_abs(z, stats) < bound, f"max |z| = {max_abs(z, stats):.2f} >= {bound:.2f}: {worst(z, stats)}"
     stats = ("skewness", "kurtosis")
     assert max_abs(z, stats) < COARSE * bound, f"max |z| = {max_abs(z, stats):.2f}: {worst(z, stats)}"
-    wide = result["z_moves_wide"]["rms"]
+    wide = result[f"z_{name}_wide"]["rms"]
     assert np.abs(wide).max() > bound + 2 and np.mean(np.abs(wide) > bound) > 0.5, np.sort(np.abs(wide))
 
 

@@ -152,7 +152,7 @@ DUAL_GAMMA, DUAL_T0, DUAL_KAPPA = 0.05, 10.0, 0.75
 def init(problem, settings) -> State:
     """eps0 = ``hmc_step``; the mass matrix is built when the kernel's phase starts (and
     the Laplace moves' proposal from it, where ``hmc_param_moves`` asks for them)."""
-    K = problem.K if int(getattr(settings, "hmc_param_moves", 0)) > 0 else 0
+    K = problem.K if settings.hmc_param_moves > 0 else 0
     if K and head_rows(problem.target.mask) < problem.m + 1:
         raise ValueError(f"hmc_param_moves: the Laplace moves need observations up to the window's end, but the last "
                          f"is at row {head_rows(problem.target.mask) - 1} of {problem.m}; set hmc_param_moves: 0")  # fmt: skip
@@ -193,7 +193,7 @@ def end_adaptation(state: State) -> State:
 def tuning(settings, state: State) -> dict:
     """What the diagnostics check of this kernel (:func:`depi.diagnostics.kernel_warnings`)."""
     tune = state.move_tune
-    moves = float(tune[TRIED] and tune[ACCEPTED] / tune[TRIED]) if tune.size and tune[TRIED] > 0 else None
+    moves = float(tune[ACCEPTED] / tune[TRIED]) if tune.size and tune[TRIED] > 0 else None
     return {"initial_step": float(settings.hmc_step), "target_accept": float(settings.hmc_target_accept),
             "step": float(state.step[0]), "energy": np.asarray(state.energy, dtype=float),
             "move_accept": moves}  # fmt: skip
@@ -207,7 +207,7 @@ def describe(settings) -> str:
                   "last observation)" if settings.hmc_integrator == "split" else "")
     steps = gradient_settings(settings, settings.hmc_leapfrog, settings.hmc_trajectory,
                               "step" if integrator else "leapfrog step")  # fmt: skip
-    moves = int(getattr(settings, "hmc_param_moves", 0))
+    moves = int(settings.hmc_param_moves)
     if moves:
         integrator += (f"; before every transition {moves} Laplace move{'s' if moves != 1 else ''} of the parameters "
                        "(a random-walk step, adapted in the warm-up, that carries the path along its conditional "
