@@ -12,23 +12,24 @@ from conftest import random_problem
 
 from depi.gauss_newton import gauss_newton_matrix, to_band
 from depi.kernels import hmc, laplace
-from depi.problem import Problem
+from depi.models import get_model
+from depi.models.nakl import TRUE_PARAMS
+from depi.problem import Observations, Problem
 from depi.relax import relax
 from depi.sampler import SamplerSettings
 
 
 def work(problem: Problem):
-    m1, D, K = problem.m + 1, problem.D, problem.K
+    m1, D = problem.m + 1, problem.D
     N, w = m1 * D, problem.band[1]
-    arrays = (np.empty((m1, D)), np.empty((m1 - 1, D)), np.empty(problem.target.reads.shape[1]), np.empty(K),
-              np.empty((m1, D)), np.empty(K), np.empty((m1, D)), np.empty(N))  # fmt: skip
-    return np.empty((m1, D)), np.empty((N, w + 1)), np.empty((N + K, K)), np.empty((K, K)), arrays
+    arrays = (np.empty((m1, D)), np.empty((m1 - 1, D)), np.empty((m1, D)), np.empty((m1, D)), np.empty(N))
+    return np.empty((m1, D)), np.empty((N, w + 1)), arrays
 
 
 def mode(problem, ref, params):
-    x, band, border, C, arrays = work(problem)
+    x, band, arrays = work(problem)
     ok, logdet, a = problem.model.kernels.conditional_mode(ref, np.asarray(params, float), problem.target, x, band,
-                                                           border, C, arrays)  # fmt: skip
+                                                           arrays)  # fmt: skip
     return ok, x, band, logdet, a
 
 
@@ -91,6 +92,35 @@ def test_the_mode_is_a_function_of_the_parameters_alone(lorenz):
     assert np.abs(other[1] - first[1]).max() > 1e-6
 
 
+
+@pytest.mark.parametrize("model", ["lorenz96", "nakl"])
+def test_the_paths_band_and_gradient_are_the_full_builds_bit_for_bit(lorenz, model):
+    """path_gauss_newton (the moves' Hessian, without the parameters' border, and the
+    path's gradient in the same pass) sums the same terms in the same order as the full
+    Gauss-Newton build and the action's gradient: the same bits."""
+    if model == "lorenz96":
+        problem, r, _ = lorenz
+        path, params = r.path, r.params
+    else:
+        rng = np.random.default_rng(3)
+        m = 30
+        mask = np.zeros((m + 1, 4), bool)
+        mask[:, 0] = True
+        problem = Problem(get_model("nakl"), Observations(rng.normal(-60.0, 20.0, (m + 1, 4)), mask, 0.02), Rm=1.0,
+                          Rf=[1e4, 1e8, 1e8, 1e8], measurement="gaussian", inputs=rng.normal(12.0, 10.0, (m + 1, 1)))  # fmt: skip
+        path = np.column_stack([rng.uniform(-70, 30, m + 1), rng.uniform(0.05, 0.95, (m + 1, 3))])
+        params = np.array(list(TRUE_PARAMS.values())) * rng.uniform(0.9, 1.1, problem.K)
+    full, _ = gauss_newton_matrix(problem, path, params)
+    params = np.asarray(params, float)
+    band, gpath = np.full_like(full, np.nan), np.full_like(path, np.nan)
+    Fc, g = np.empty_like(path), np.empty((problem.m, problem.D))
+    a = problem.model.kernels.path_action(path, params, problem.target, Fc, g)
+    problem.model.kernels.path_gauss_newton(path, params, problem.target, band, g, gpath)
+    np.testing.assert_array_equal(band, full)
+    assert np.count_nonzero(band[:, 1:]) > band.shape[0]  # the off-diagonals are there
+    a0, expected, _ = problem.gradient(path, params)
+    assert a == a0
+    np.testing.assert_array_equal(gpath, expected)
 def test_a_parameter_with_no_positive_definite_hessian_is_refused_not_raised():
     """A path the data and the model leave unconstrained (an unobserved component with
     no model weight on it cannot happen, so: a Hessian made indefinite by hand) makes

@@ -82,7 +82,7 @@ from depi.kernels.tail import (
 )
 
 NAME = "hmc"
-TEMPLATES = ("gauss_newton", "energy_gradient", "hmc_workspace", "reflections", "reflect_drift", "hmc_start",
+TEMPLATES = ("gauss_newton", "jacobian_row", "measurement_curvature", "energy_gradient", "hmc_workspace", "reflections", "reflect_drift", "hmc_start",
              "leapfrog_steps", "whitened_gradient", "split_propose", "hmc_propose", "hmc_metropolis", "hmc_metropolis_split", "hmc_alpha", "hmc_diverging",
              "hmc_commit", "hmc_transition", "dual_average", "hmc_adapt", "hmc_energy", "hmc_run", "hmc_tail_run", "hmc_advance", "hmc_find_step")  # fmt: skip
 PRECONDITIONED = True
@@ -293,8 +293,7 @@ def gauss_newton(path, params, target, ridge, band, border, C):
     """The Gauss-Newton Hessian of A0 at (path, params) in bordered band storage
     (:mod:`depi.kernels.banded`): ``band : (N, w + 1)``, ``border : (N + K, K)`` (B in the
     first N rows), ``C : (K, K)``. ``ridge`` is added to the diagonal."""
-    y, mask, reads, Rm, Rf, hdt, kind = target.y, target.mask, target.reads, target.Rm, target.Rf, target.hdt, target.kind
-    u, wf, order = target.u, target.wf, target.order
+    reads, Rf, hdt, u, wf, order = target.reads, target.Rf, target.hdt, target.u, target.wf, target.order
     m1, D = path.shape
     R = reads.shape[1]
     K = params.shape[0]
@@ -316,26 +315,7 @@ def gauss_newton(path, params, target, ridge, band, border, C):
             component_grad(path[n], params, u[n], b, reads, dx0, dp0)  # noqa: F821  (bound per model)
             component_grad(path[n + 1], params, u[n + 1], b, reads, dx1, dp1)  # noqa: F821
             rfb = Rf * wf[b]
-            nnz = 0
-            for t in range(2):
-                for r in range(R + 1):
-                    if r < R:
-                        c = reads[b, r]
-                        v = -hdt * (dx0[r] if t == 0 else dx1[r])
-                    else:
-                        c = b
-                        v = -1.0 if t == 0 else 1.0
-                    col = (n + t) * D + order[c]
-                    found = False
-                    for j in range(nnz):
-                        if cols[j] == col:
-                            vals[j] += v
-                            found = True
-                            break
-                    if not found:
-                        cols[nnz] = col
-                        vals[nnz] = v
-                        nnz += 1
+            nnz = jacobian_row(n, b, dx0, dx1, reads, hdt, order, cols, vals)
             for k in range(K):
                 vp[k] = -hdt * (dp0[k] + dp1[k])
             for i in range(nnz):
@@ -348,6 +328,47 @@ def gauss_newton(path, params, target, ridge, band, border, C):
             for k in range(K):
                 for l in range(K):
                     C[k, l] += rfb * vp[k] * vp[l]
+    measurement_curvature(path, target, band)
+    for i in range(N):
+        band[i, 0] += ridge
+    for k in range(K):
+        C[k, k] += ridge
+
+
+def jacobian_row(n, b, dx0, dx1, reads, hdt, order, cols, vals):
+    """The path part of row (n, b) of g's Jacobian, from the model's derivatives of F_b at
+    rows n (``dx0``) and n + 1 (``dx1``) over ``reads[b]``: its columns (in the band's
+    order) into ``cols`` and values into ``vals``, a column read twice summed; returns
+    their number."""
+    R = reads.shape[1]
+    D = order.shape[0]
+    nnz = 0
+    for t in range(2):
+        for r in range(R + 1):
+            if r < R:
+                c = reads[b, r]
+                v = -hdt * (dx0[r] if t == 0 else dx1[r])
+            else:
+                c = b
+                v = -1.0 if t == 0 else 1.0
+            col = (n + t) * D + order[c]
+            found = False
+            for j in range(nnz):
+                if cols[j] == col:
+                    vals[j] += v
+                    found = True
+                    break
+            if not found:
+                cols[nnz] = col
+                vals[nnz] = v
+                nnz += 1
+    return nnz
+
+
+def measurement_curvature(path, target, band):
+    """Adds the measurement term's (Gauss-Newton) curvature to the band's diagonal."""
+    y, mask, Rm, kind, order = target.y, target.mask, target.Rm, target.kind, target.order
+    m1, D = path.shape
     for n in range(m1):
         for a in range(D):
             if mask[n, a]:
@@ -356,10 +377,6 @@ def gauss_newton(path, params, target, ridge, band, border, C):
                 else:  # Lorentzian: the Gauss-Newton part of its curvature
                     r = path[n, a] - y[n, a]
                     band[n * D + order[a], 0] += 4.0 * Rm[a] / (1.0 + 0.5 * Rm[a] * r * r)
-    for i in range(N):
-        band[i, 0] += ridge
-    for k in range(K):
-        C[k, k] += ridge
 
 
 def energy_gradient(z, work, target, gz):

@@ -1,10 +1,12 @@
 """The parameters' Laplace move (``hmc_param_moves``): a random-walk step of the
 parameters that carries the path along its conditional posterior, exactly.
 
-For parameters p let xhat(p) be the path that damped Gauss-Newton reaches from a fixed
-reference path r (the HMC mass matrix's centre) on A0(., p), and L(p) the Cholesky
+For parameters p let xhat(p) be the path that damped Gauss-Newton reaches on A0(., p)
+from r(p), the HMC mass matrix's Gaussian's mean of the path given p (its centre moved
+along its regression on the parameters, :func:`linear_start`), and L(p) the Cholesky
 factor of the Gauss-Newton Hessian of A0 in the path at (xhat(p), p)
-(:func:`conditional_mode`). Write the chain's path as x = xhat(p) + L(p)^-T z. A move
+(:func:`conditional_mode`; each iteration's Hessian and gradient in one pass over the
+model's derivatives, :func:`path_gauss_newton`). Write the chain's path as x = xhat(p) + L(p)^-T z. A move
 draws p' = p + s F xi (xi standard normal; F, the proposal's factor, and s, its scale,
 adapted in the warm-up) and keeps z: x' = xhat(p') + L(p')^-T z. Given the step, the map
 (p, x) -> (p', x') is undone by the opposite step, which is as likely, and its Jacobian
@@ -13,8 +15,8 @@ determinant is det L(p) / det L(p'), so accepting with probability
     min(1, exp(A0(x, p) - A0(x', p')) det L(p) / det L(p'))
 
 leaves exp(-A0) invariant, whatever xhat and L are, as long as they are functions of p
-alone: hence the fixed reference and a deterministic iteration. A proposal outside the
-parameters' bounds, or where the iteration fails, is rejected. Where the path's
+alone: hence a start that is a function of p and a deterministic iteration. A proposal
+outside the parameters' bounds, or where the iteration fails, is rejected. Where the path's
 conditional posterior is the Gaussian with mean xhat(p) and precision L L^T, the ratio is
 that of the parameters' marginal posterior, so the parameters take random-walk steps on
 their marginal, and the path follows each step through the model: the spike times of
@@ -40,8 +42,9 @@ from depi.kernels.banded import (
     columns,
     rows_backward,
 )
+from depi.kernels.common import measurement_site_grad
 
-TEMPLATES = ("path_action", "conditional_mode", "laplace_moves", "adapt_proposal")
+TEMPLATES = ("path_action", "path_gauss_newton", "linear_start", "conditional_mode", "laplace_moves", "adapt_proposal")
 
 #: Random-walk Metropolis' optimal acceptance in many dimensions (Roberts, Gelman &
 #: Gilks 1997), the scale's adaptation target.
@@ -52,10 +55,17 @@ REFRESH = 50
 MIN_DRAWS = 4
 #: Damped Gauss-Newton: at most this many iterations, each a step halved up to
 #: MAX_HALVINGS times until A0 decreases, stopping where the Newton decrement
-#: g^T A^-1 g / 2 is below DECREMENT (in units of A0).
+#: g^T A^-1 g / 2 is below DECREMENT (in units of A0). Any xhat(p) keeps the move exact;
+#: its accuracy only sets how well the map follows the path's conditional posterior. Where
+#: that is Gaussian with mode x* and xhat = x* + e, e^T A e / 2 is the decrement d, and
+#: e changes a move's log acceptance ratio by z^T L^T (e - e') to first order (z standard
+#: normal), an sd of at most 2 sqrt(2 d): 0.09 at d = 1e-3, against the random walk's
+#: own spread of order 1. Measured on the neuron (from the linear start): the decrement is
+#: 3e3-3e4, then 26-600, then 1e-5-0.2, then below 2e-6 (1e-8, the earlier tolerance,
+#: took one iteration more in most modes, 7 ms each there).
 MAX_ITER = 50
 MAX_HALVINGS = 30
-DECREMENT = 1e-8
+DECREMENT = 1e-3
 #: ``tune``: log s, the moves of the warm-up so far, accepted and tried while recording,
 #: the Welford count, whether F has been set, the moves since F was last set, and the
 #: warm-up move at which F is next remade.
@@ -69,13 +79,85 @@ def path_action(path, params, target, Fc, g):
     return measurement_total(path, target.y, target.mask, target.Rm, target.kind) + model_total(g, target.Rf, target.wf)  # noqa: F821
 
 
-def conditional_mode(ref, params, target, x, band, border, C, work):
+def path_gauss_newton(path, params, target, band, g, gpath):
+    """The path's block of the Gauss-Newton Hessian of A0 at (path, params) into ``band``
+    (:func:`depi.kernels.hmc.gauss_newton`'s band, the same sums in the same order, without
+    the parameters' border), and A0's gradient in the path into ``gpath`` (the sums of
+    :func:`depi.kernels.action.gradient_into`, in its order), from the model residuals
+    ``g`` at the path (:func:`path_action`'s): each row's derivatives of F evaluated once,
+    for both, where the two builds evaluate them three times."""
+    y, mask, Rm, kind = target.y, target.mask, target.Rm, target.kind
+    reads, Rf, hdt, u, wf, order = target.reads, target.Rf, target.hdt, target.u, target.wf, target.order
+    m1, D = path.shape
+    R = reads.shape[1]
+    K = params.shape[0]
+    w = band.shape[1] - 1
+    band[:, :] = 0.0
+    gpath[:, :] = 0.0
+    for n in range(m1):
+        for a in range(D):
+            if mask[n, a]:
+                gpath[n, a] += measurement_site_grad(y[n, a], path[n, a], Rm[a], kind)
+    here = np.empty((D, R))
+    ahead = np.empty((D, R))
+    dp = np.empty(K)
+    cols = np.empty(2 * (R + 1), np.int64)
+    vals = np.empty(2 * (R + 1))
+    for b in range(D):
+        component_grad(path[0], params, u[0], b, reads, here[b], dp)  # noqa: F821  (bound per model)
+    for n in range(m1):
+        if n < m1 - 1:
+            for b in range(D):
+                component_grad(path[n + 1], params, u[n + 1], b, reads, ahead[b], dp)  # noqa: F821
+        for b in range(D):
+            # x(n) enters g(n-1) as x(n+1) and g(n) as x(n); F_b(x(n)) enters both.
+            rfb = Rf * wf[b]
+            w_prev = rfb * g[n - 1, b] if n > 0 else 0.0
+            w_next = rfb * g[n, b] if n < m1 - 1 else 0.0
+            gpath[n, b] += w_prev - w_next
+            wF = -hdt * (w_prev + w_next)
+            for r in range(R):
+                gpath[n, reads[b, r]] += wF * here[b, r]
+        if n == m1 - 1:
+            break
+        for b in range(D):
+            rfb = Rf * wf[b]
+            nnz = jacobian_row(n, b, here[b], ahead[b], reads, hdt, order, cols, vals)  # noqa: F821
+            for i in range(nnz):
+                for j in range(nnz):
+                    d = cols[i] - cols[j]
+                    if 0 <= d <= w:
+                        band[cols[i], d] += rfb * vals[i] * vals[j]
+        here[:, :] = ahead
+    measurement_curvature(path, target, band)  # noqa: F821
+
+
+def linear_start(params, centre, border, rowb, order, ref, v):
+    """The mass matrix's Gaussian's mean of the path given ``params`` into ``ref``:
+    c_x - A^-1 B (params - c_p), for the mass matrix H = [[A, B], [B^T, C]] (its factor's
+    band layout ``rowb``, :func:`depi.kernels.banded.rows_backward`, and ``border``) and
+    its centre c (band order); A^-1 B = L_A^-T W. A function of ``params`` alone."""
+    m1, D = ref.shape
+    K = params.shape[0]
+    N = m1 * D
+    for i in range(N):
+        s = 0.0
+        for k in range(K):
+            s += border[i, k] * (params[k] - centre[N + k])
+        v[i] = s
+    band_solve_upper(rowb, v)
+    for n in range(m1):
+        for b in range(D):
+            i = n * D + order[b]
+            ref[n, b] = centre[i] - v[i]
+
+
+def conditional_mode(ref, params, target, x, band, work):
     """Damped Gauss-Newton on A0(., params) from ``ref`` into ``x``; on return ``band``
     holds the factor L of the path's Gauss-Newton Hessian at (x, params). Returns (ok,
     log det L, A0 at x); ok is False where a Hessian is not positive definite or A0 is not
-    finite. ``work``: (Fc, g, dx, dp, gpath, gparams, trial, v) as :func:`laplace_moves`
-    makes them."""
-    Fc, g, dx, dp, gpath, gparams, trial, v = work
+    finite. ``work``: (Fc, g, gpath, trial, v) as :func:`laplace_moves` makes them."""
+    Fc, g, gpath, trial, v = work
     m1, D = x.shape
     order = target.order
     x[:, :] = ref
@@ -83,12 +165,12 @@ def conditional_mode(ref, params, target, x, band, border, C, work):
     if not np.isfinite(a):
         return False, 0.0, a
     for it in range(MAX_ITER + 1):
-        gauss_newton(x, params, target, 0.0, band, border, C)  # noqa: F821  (a template)
+        # (g holds the residuals at x: the last path_action was at x)
+        path_gauss_newton(x, params, target, band, g, gpath)
         if not band_cholesky_checked(band):
             return False, 0.0, a
         if it == MAX_ITER:
             break
-        gradient_into(x, params, target, Fc, g, dx, dp, gpath, gparams)  # noqa: F821
         for n in range(m1):
             for b in range(D):
                 v[n * D + order[b]] = gpath[n, b]
@@ -141,18 +223,14 @@ def laplace_moves(path, params, state, target, n_moves, adapt, recording, rng, w
         tune[LOG_SCALE] = np.log(2.38 / np.sqrt(K))
         tune[READY] = 1.0
         tune[NEXT] = REFRESH
-    ref = np.empty((m1, D))
-    for n in range(m1):
-        for b in range(D):
-            ref[n, b] = state.centre[n * D + order[b]]
-    R = target.reads.shape[1]
-    work = (np.empty((m1, D)), np.empty((m1 - 1, D)), np.empty(R), np.empty(K), np.empty((m1, D)), np.empty(K),
-            np.empty((m1, D)), np.empty(N))  # fmt: skip
+    ref, scratch = np.empty((m1, D)), np.empty(N)
+    rowb = rows_backward(state.band)
+    linear_start(params, state.centre, state.border, rowb, order, ref, scratch)
+    work = (np.empty((m1, D)), np.empty((m1 - 1, D)), np.empty((m1, D)), np.empty((m1, D)), np.empty(N))
     Fc, g = work[0], work[1]
-    border, C = np.empty((N + K, K)), np.empty((K, K))
     xh, L = np.empty((m1, D)), np.empty((N, w1))
     xh1, L1 = np.empty((m1, D)), np.empty((N, w1))
-    ok, logdet, _ = conditional_mode(ref, params, target, xh, L, border, C, work)
+    ok, logdet, _ = conditional_mode(ref, params, target, xh, L, work)
     if not ok:
         return
     # z = L^T (x - xhat) in the band's order
@@ -186,7 +264,8 @@ def laplace_moves(path, params, state, target, n_moves, adapt, recording, rng, w
         alpha = 0.0
         accepted = False
         if inside:
-            ok, logdet1, _ = conditional_mode(ref, p1, target, xh1, L1, border, C, work)
+            linear_start(p1, state.centre, state.border, rowb, order, ref, scratch)
+            ok, logdet1, _ = conditional_mode(ref, p1, target, xh1, L1, work)
             if ok:
                 v = z.copy()
                 band_solve_upper(rows_backward(L1), v)
