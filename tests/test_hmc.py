@@ -11,7 +11,7 @@ from naive import dense_from_factor
 from depi import gauss_newton
 from depi.burnin import gauss_newton_factor
 from depi.gauss_newton import solve, to_band
-from depi.kernels import banded, hmc
+from depi.kernels import banded, hmc, laplace
 from depi.kernels.common import Schedule
 from depi.relax import relax
 from depi.sampler import SamplerSettings, init_state, sample
@@ -216,6 +216,11 @@ def test_an_integration_time_takes_ceil_of_it_over_the_adapted_step():
     assert hmc.leapfrog_steps(8, 2.4, 1e-9) == hmc.MAX_LEAPFROG == 1024  # a collapsed step: bounded work
     assert hmc.transition_seconds(SamplerSettings(**common, hmc_trajectory=1.6), 100, 8) == pytest.approx(
         8 * hmc.leapfrog_seconds(100, 8))
+    # the Laplace moves: one conditional mode each, and one at the transition's start
+    moves = SamplerSettings(**common, hmc_trajectory=1.6, hmc_param_moves=5)
+    assert hmc.transition_seconds(moves, 100, 8) == pytest.approx(
+        8 * hmc.leapfrog_seconds(100, 8) + 6 * laplace.mode_seconds(100, 8, hmc.leapfrog_seconds(100, 8)))
+    assert laplace.mode_seconds(100, 8, 1e-3) > 2e-3
 
 
 def test_warmup_metric_is_the_average_of_the_gauss_newton_hessians_at_its_states():

@@ -69,7 +69,7 @@ from depi._jit import inline
 from depi.kernels.action import gradient_into
 from depi.kernels.banded import columns, rows_backward, solve_lower, solve_upper, times_upper
 from depi.kernels.common import GAUSSIAN, Leapfrog, Schedule
-from depi.kernels.laplace import ACCEPTED, TRIED, TUNE_SIZE, laplace_moves
+from depi.kernels.laplace import ACCEPTED, TRIED, TUNE_SIZE, laplace_moves, mode_seconds
 from depi.kernels.record import count_whole_move, record_energy, record_step
 from depi.kernels.tail import (
     head_rows,
@@ -244,9 +244,12 @@ def leapfrog_seconds(sites: int, D: int) -> float:
 
 def transition_seconds(settings, sites: int, D: int) -> float:
     """Runtime estimate of one transition over ``sites`` path values of D components (with
-    ``hmc_trajectory``, at the initial step ``hmc_step``; the warm-up may shorten it)."""
+    ``hmc_trajectory``, at the initial step ``hmc_step``; the warm-up may shorten it), its
+    ``hmc_param_moves`` Laplace moves included (:func:`depi.kernels.laplace.mode_seconds`)."""
     steps = leapfrog_steps(settings.hmc_leapfrog, float(settings.hmc_trajectory), float(settings.hmc_step))
-    return steps * leapfrog_seconds(sites, D)
+    step = leapfrog_seconds(sites, D)
+    moves = int(settings.hmc_param_moves)
+    return steps * step + (moves + 1 if moves else 0) * mode_seconds(sites, D, step)
 
 
 def schedule(settings, phase) -> Schedule:

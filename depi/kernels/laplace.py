@@ -66,11 +66,24 @@ MIN_DRAWS = 4
 MAX_ITER = 50
 MAX_HALVINGS = 30
 DECREMENT = 1e-3
+#: Runtime estimate (:func:`mode_seconds`): Gauss-Newton iterations per conditional mode
+#: (3-5 measured on the neuron, from the linear start, at DECREMENT).
+MODE_ITERATIONS = 4
 #: ``tune``: log s, the moves of the warm-up so far, accepted and tried while recording,
 #: the Welford count, whether F has been set, the moves since F was last set, and the
 #: warm-up move at which F is next remade.
 LOG_SCALE, MOVES, ACCEPTED, TRIED, COUNT, READY, SINCE, NEXT = range(8)
 TUNE_SIZE = 8
+
+
+def mode_seconds(sites: int, D: int, leapfrog_seconds: float) -> float:
+    """Runtime estimate of one conditional mode over ``sites`` path values of D components
+    (a move makes one, and each transition one more at its start): MODE_ITERATIONS
+    iterations, each about two leapfrog steps' worth of the model's derivatives and
+    actions (``leapfrog_seconds``: the kernel's estimate of one step) plus a band Cholesky
+    of about sites (2D)^2 multiply-adds at 1 ns each. On the neuron (20,004 values, D = 4)
+    that is 18 ms against 17-25 ms measured."""
+    return MODE_ITERATIONS * (2.0 * leapfrog_seconds + sites * (2 * D) ** 2 * 1e-9)
 
 
 def path_action(path, params, target, Fc, g):
