@@ -62,31 +62,35 @@ def test_a_store_of_an_older_layout_is_refused_by_name(tmp_path):
     storage.save_checkpoint(target, state, sample(problem, cfg, state, 3), cfg)
     g = zarr.open_group(target, mode="r+")
     g.attrs["depi_layout"] = 2  # as written before the kernels' own state had its own groups
-    with pytest.raises(storage.IncompleteStoreError, match=r"ck.zarr: layout version 2, expected 10 \(written by "
+    with pytest.raises(storage.IncompleteStoreError, match=r"ck.zarr: layout version 2, expected 11 \(written by "
                                                            r"another depi version; since then 3: each kernel's own "
                                                            r"state in its checkpoint group kernel/<name>"):  # fmt: skip
         storage.load_checkpoint(target)
     g.attrs["depi_layout"] = 5  # before the per-draw energy and divergence flag in the trace
-    with pytest.raises(storage.IncompleteStoreError, match=r"layout version 5, expected 10 .*since then 6: the trace "
+    with pytest.raises(storage.IncompleteStoreError, match=r"layout version 5, expected 11 .*since then 6: the trace "
                                                            r"holds each thinned sample's energy H and divergence "
                                                            r"flag \(trace/sample_energy, trace/sample_diverging"):  # fmt: skip
         storage.load_checkpoint(target)
     g.attrs["depi_layout"] = 6  # before the warm-up's sum of Gauss-Newton Hessians in a gradient kernel's state
-    with pytest.raises(storage.IncompleteStoreError, match=r"layout version 6, expected 10 .*since then 7: a gradient "
+    with pytest.raises(storage.IncompleteStoreError, match=r"layout version 6, expected 11 .*since then 7: a gradient "
                                                            r"kernel's checkpoint state holds the warm-up's running "
                                                            r"sum of Gauss-Newton Hessians"):  # fmt: skip
         storage.load_checkpoint(target)
     g.attrs["depi_layout"] = 7  # before dual averaging's state in a gradient kernel's state
-    with pytest.raises(storage.IncompleteStoreError, match=r"layout version 7, expected 10 .*since then 8: a gradient "
+    with pytest.raises(storage.IncompleteStoreError, match=r"layout version 7, expected 11 .*since then 8: a gradient "
                                                            r"kernel's checkpoint state holds its dual averaging"):  # fmt: skip
         storage.load_checkpoint(target)
     g.attrs["depi_layout"] = 8  # before the split integrator's centre in a gradient kernel's state
-    with pytest.raises(storage.IncompleteStoreError, match=r"layout version 8, expected 10 .*since then 9: a gradient "
+    with pytest.raises(storage.IncompleteStoreError, match=r"layout version 8, expected 11 .*since then 9: a gradient "
                                                            r"kernel's checkpoint state holds the split integrator's centre"):  # fmt: skip
         storage.load_checkpoint(target)
     g.attrs["depi_layout"] = 9  # before the Laplace moves' proposal in kernel hmc's state
-    with pytest.raises(storage.IncompleteStoreError, match=r"layout version 9, expected 10 .*since then 10: kernel "
+    with pytest.raises(storage.IncompleteStoreError, match=r"layout version 9, expected 11 .*since then 10: kernel "
                                                            r"hmc's checkpoint state holds its Laplace moves' proposal"):  # fmt: skip
+        storage.load_checkpoint(target)
+    g.attrs["depi_layout"] = 10  # before the Laplace moves' averaged scale
+    with pytest.raises(storage.IncompleteStoreError, match=r"layout version 10, expected 11 .*since then 11: kernel "
+                                                           r"hmc's Laplace moves' tuning holds the averaged scale"):  # fmt: skip
         storage.load_checkpoint(target)
     g.attrs["depi_layout"] = 1  # before fingerprints: both changes are named
     with pytest.raises(storage.IncompleteStoreError, match=r"layout version 1, .*since then 2: fingerprints.*; 3: "):

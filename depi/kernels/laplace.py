@@ -6,9 +6,10 @@ from r(p), the HMC mass matrix's Gaussian's mean of the path given p (its centre
 along its regression on the parameters, :func:`linear_start`), and L(p) the Cholesky
 factor of the Gauss-Newton Hessian of A0 in the path at (xhat(p), p)
 (:func:`conditional_mode`; each iteration's Hessian and gradient in one pass over the
-model's derivatives, :func:`path_gauss_newton`). Write the chain's path as x = xhat(p) + L(p)^-T z. A move
-draws p' = p + s F xi (xi standard normal; F, the proposal's factor, and s, its scale,
-adapted in the warm-up) and keeps z: x' = xhat(p') + L(p')^-T z. Given the step, the map
+model's derivatives, :func:`path_gauss_newton`). Write the chain's path as
+x = xhat(p) + L(p)^-T z. A move draws p' = p + s F xi (xi standard normal; F, the
+proposal's factor, and s, its scale, adapted in the warm-up) and keeps z:
+x' = xhat(p') + L(p')^-T z. Given the step, the map
 (p, x) -> (p', x') is undone by the opposite step, which is as likely, and its Jacobian
 determinant is det L(p) / det L(p'), so accepting with probability
 
@@ -30,7 +31,9 @@ factor of the covariance of the parameters after every move so far (Welford sums
 there are :data:`MIN_DRAWS` times K of them; the scale s adapts by Robbins-Monro towards
 acceptance :data:`TARGET_ACCEPT` with a gain 1 / sqrt(t), t counting the moves since F was
 last remade, so that it settles again to each new F. (With the gain never restarted, one
-of two NaKL chains ended its warm-up at a scale that recorded acceptance 0.61.)
+of two NaKL chains ended its warm-up at a scale that recorded acceptance 0.61.) The
+recording uses the iterates' weighted average (:data:`AVERAGE_DECAY`), set at its first
+move.
 """
 
 import numpy as np
@@ -70,10 +73,17 @@ DECREMENT = 1e-3
 #: (3-5 measured on the neuron, from the linear start, at DECREMENT).
 MODE_ITERATIONS = 4
 #: ``tune``: log s, the moves of the warm-up so far, accepted and tried while recording,
-#: the Welford count, whether F has been set, the moves since F was last set, and the
-#: warm-up move at which F is next remade.
-LOG_SCALE, MOVES, ACCEPTED, TRIED, COUNT, READY, SINCE, NEXT = range(8)
-TUNE_SIZE = 8
+#: the Welford count, whether F has been set, the moves since F was last set, the
+#: warm-up move at which F is next remade, the weighted average of log s since then
+#: (:data:`AVERAGE_DECAY`), and whether s has been set to it for the recording.
+LOG_SCALE, MOVES, ACCEPTED, TRIED, COUNT, READY, SINCE, NEXT, LOG_BAR, FINAL = range(10)
+TUNE_SIZE = 10
+#: The recorded scale is the warm-up's iterates' average with weights t^-kappa, kappa =
+#: AVERAGE_DECAY (the averaged iterate of the HMC step's dual averaging, Hoffman & Gelman
+#: 2014): log s_bar <- t^-kappa log s + (1 - t^-kappa) log s_bar, t counting the moves
+#: since F was last remade, so the average restarts with the gain. The last iterate
+#: itself wanders: one NaKL chain recorded acceptance 0.40 at it, against the target 0.234.
+AVERAGE_DECAY = 0.75
 
 
 def mode_seconds(sites: int, D: int, leapfrog_seconds: float) -> float:
@@ -236,6 +246,11 @@ def laplace_moves(path, params, state, target, n_moves, adapt, recording, rng, w
         tune[LOG_SCALE] = np.log(2.38 / np.sqrt(K))
         tune[READY] = 1.0
         tune[NEXT] = REFRESH
+    if not adapt and tune[FINAL] == 0.0 and tune[MOVES] > 0.0:
+        # the recording's fixed scale: the warm-up's averaged iterate (where F was remade at
+        # the warm-up's last move, the average for the F before, as the last iterate is)
+        tune[LOG_SCALE] = tune[LOG_BAR]
+        tune[FINAL] = 1.0
     ref, scratch = np.empty((m1, D)), np.empty(N)
     rowb = rows_backward(state.band)
     linear_start(params, state.centre, state.border, rowb, order, ref, scratch)
@@ -311,6 +326,8 @@ def adapt_proposal(params, state, alpha):
     tune[MOVES] += 1.0
     tune[SINCE] += 1.0
     tune[LOG_SCALE] += (alpha - TARGET_ACCEPT) / np.sqrt(tune[SINCE])
+    eta = tune[SINCE] ** -AVERAGE_DECAY
+    tune[LOG_BAR] = eta * tune[LOG_SCALE] + (1.0 - eta) * tune[LOG_BAR]
     tune[COUNT] += 1.0
     n = tune[COUNT]
     delta = params - mean
