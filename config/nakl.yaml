@@ -110,7 +110,7 @@ sampler:
   hmc_adapt_every: 20
   hmc_target_accept: 0.8
   hmc_metric_states: 20  # the mass matrix remade from 20 warm-up states: step 0.164 against 0.020 (README: The neuron model)
-  hmc_param_moves: 5     # the parameters' Laplace moves: posterior sds 1.3-4 x wider than the chains without them reached, R-hat 1.09 over 2 chains (README: The Laplace moves)
+  hmc_param_moves: 5     # the parameters' Laplace moves: posterior sds 1.3-4 x wider than the chains without them reached, R-hat 1.07 over 2 chains (README: The Laplace moves)
   thin: 10
   end_stride: 10
   trace_stride: 10

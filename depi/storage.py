@@ -98,8 +98,8 @@ LAYOUT_CHANGES = {
        "metric_centre; hmc_integrator)",
     10: "kernel hmc's checkpoint state holds its Laplace moves' proposal (kernel/hmc/move_factor, move_tune, "
         "move_mean, move_m2; hmc_param_moves)",
-    11: "kernel hmc's Laplace moves' tuning holds the averaged scale for the recording (kernel/hmc/move_tune: 10 "
-        "entries, was 8)",
+    11: "kernel hmc's Laplace moves' proposal is made once from the Laplace marginal, its scale averaged "
+        "(kernel/hmc/move_tune: 7 entries, was 8; move_mean and move_m2 gone)",
 }
 LAYOUT_VERSION = max(LAYOUT_CHANGES)
 

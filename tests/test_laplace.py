@@ -12,7 +12,7 @@ from conftest import random_problem
 
 from depi.burnin import gauss_newton_factor
 from depi.gauss_newton import gauss_newton_matrix, to_band
-from depi.kernels import hmc, laplace
+from depi.kernels import banded, hmc, laplace
 from depi.models import get_model
 from depi.models.nakl import TRUE_PARAMS
 from depi.problem import Observations, Problem
@@ -176,6 +176,9 @@ def test_a_window_past_the_data_is_refused_by_name():
 
 
 def test_the_moves_run_adapt_in_the_warm_up_and_are_counted_while_recording(lorenz):
+    """A chain with 2 moves per transition: the scale adapts over the warm-up's moves and is
+    then fixed at their average; the factor is the Laplace marginal's at the first move
+    (checked against the dense Gauss-Newton Hessian's Schur complement)."""
     from depi.sampler import init_state, sample
 
     problem, r, _ = lorenz
@@ -189,45 +192,55 @@ def test_the_moves_run_adapt_in_the_warm_up_and_are_counted_while_recording(lore
     k = state.kernels["hmc"]
     tune = k.move_tune
     assert tune[laplace.READY] == 1.0
-    assert tune[laplace.MOVES] == 2 * 100 and tune[laplace.COUNT] == 2 * 100  # the warm-up's moves only
+    assert tune[laplace.MOVES] == 2 * 100  # the warm-up's moves only
     assert tune[laplace.TRIED] == 2 * 40 and 0 < tune[laplace.ACCEPTED] < tune[laplace.TRIED]
     # the recording's scale: the warm-up's averaged iterate, set at its first move
     assert tune[laplace.FINAL] == 1.0 and tune[laplace.LOG_SCALE] == tune[laplace.LOG_BAR]
-    # the factor: at first the mass matrix's, then (at the warm-up's last move, the 200th) the
-    # sd of the parameter over the warm-up's moves
+    # the factor: made at the first move, at the start's parameters and their conditional
+    # mode from the linear start (the mass matrix is fixed through this warm-up)
     assert np.all(before == 0.0)
-    assert k.move_factor[0, 0] == pytest.approx(np.sqrt(k.move_m2[0, 0] / (tune[laplace.COUNT] - 1)), rel=1e-9)
+    m1, D, K = problem.m + 1, problem.D, problem.K
+    ref = np.empty((m1, D))
+    problem.model.kernels.linear_start(r.params, k.centre, k.border, banded.rows_backward(k.band),
+                                       problem.target.order, ref, np.empty(m1 * D))  # fmt: skip
+    ok, x, _, _, _ = mode(problem, ref, r.params)
+    assert ok
+    band, border = gauss_newton_matrix(problem, x, r.params)
+    N = m1 * D
+    H = np.zeros((N + K, N + K))
+    for i in range(N):
+        for d in range(band.shape[1]):
+            if i - d >= 0:
+                H[i, i - d] = H[i - d, i] = band[i, d]
+    H[:N, N:], H[N:, :N], H[N:, N:] = border[:N], border[:N].T, border[N:]
+    S = H[N:, N:] - H[N:, :N] @ np.linalg.solve(H[:N, :N], H[:N, N:])
+    np.testing.assert_allclose(k.move_factor @ k.move_factor.T, np.linalg.inv(S), rtol=1e-8)
 
 
-def test_the_recorded_scale_is_the_warm_ups_weighted_average_restarted_with_the_factor(lorenz):
-    """adapt_proposal's average of log s against the recursion written out in NumPy, over
-    a factor remake (which restarts it); then the first non-adapting call fixes s to it."""
+def test_the_recorded_scale_is_the_warm_ups_weighted_average(lorenz):
+    """adapt_proposal's average of log s against the recursion written out in NumPy; then
+    the first non-adapting call fixes s to it, once."""
     problem, r, _ = lorenz
     band, border = gauss_newton_factor(problem, r.path, r.params)
     centre = np.concatenate([r.path.ravel(), r.params])[to_band(problem)]
     state = hmc.init(problem, SamplerSettings(kernel="hmc", hmc_param_moves=1))
     state = state._replace(band=band, border=border, centre=centre)
     tune = state.move_tune
-    tune[laplace.LOG_SCALE], tune[laplace.READY], tune[laplace.NEXT] = np.log(0.5), 1.0, laplace.REFRESH
-    alphas = np.random.default_rng(4).uniform(0.0, 1.0, 120)
-    log_s, bar, since = np.log(0.5), 0.0, 0
-    params = r.params.copy()
-    for t, alpha in enumerate(alphas, 1):
-        params[0] = r.params[0] + 0.01 * np.sin(t)  # draws for the Welford sums
-        problem.model.kernels.adapt_proposal(params, state, alpha)
-        since += 1
-        log_s += (alpha - laplace.TARGET_ACCEPT) / np.sqrt(since)
-        eta = since**-laplace.AVERAGE_DECAY
+    tune[laplace.LOG_SCALE], tune[laplace.READY], state.move_factor[:] = np.log(0.5), 1.0, 0.1
+    log_s, bar = np.log(0.5), 0.0
+    for t, alpha in enumerate(np.random.default_rng(4).uniform(0.0, 1.0, 120), 1):
+        problem.model.kernels.adapt_proposal(state, alpha)
+        log_s += (alpha - laplace.TARGET_ACCEPT) / np.sqrt(t)
+        eta = t**-laplace.AVERAGE_DECAY
         bar = eta * log_s + (1 - eta) * bar
-        if t in (50, 100):  # the factor remade (REFRESH, then doubled; MIN_DRAWS K = 4 draws suffice)
-            since = 0
-        assert tune[laplace.LOG_SCALE] == pytest.approx(log_s, rel=1e-12) and tune[laplace.LOG_BAR] == pytest.approx(
-            bar, rel=1e-12), t
-    assert tune[laplace.FINAL] == 0.0
-    problem.model.kernels.laplace_moves(r.path.copy(), r.params.copy(), state, problem.target, 0, False, True,
-                                        np.random.default_rng(0), problem.band[1])  # fmt: skip
-    assert tune[laplace.FINAL] == 1.0 and tune[laplace.LOG_SCALE] == tune[laplace.LOG_BAR] == pytest.approx(bar)
-    assert abs(bar - log_s) > 1e-3  # the average is not the last iterate
+        assert tune[laplace.LOG_SCALE] == pytest.approx(log_s, rel=1e-12), t
+        assert tune[laplace.LOG_BAR] == pytest.approx(bar, rel=1e-12), t
+    assert tune[laplace.FINAL] == 0.0 and abs(bar - log_s) > 1e-3  # the average is not the last iterate
+    for _ in range(2):
+        problem.model.kernels.laplace_moves(r.path.copy(), r.params.copy(), state, problem.target, 1, False, True,
+                                            np.random.default_rng(0), problem.band[1])  # fmt: skip
+        assert tune[laplace.FINAL] == 1.0 and tune[laplace.LOG_SCALE] == pytest.approx(bar, rel=1e-12)
+    assert tune[laplace.TRIED] == 2 and state.move_factor[0, 0] == 0.1  # the factor made before is kept
 
 
 def test_the_summary_warns_where_the_moves_acceptance_is_far_from_its_target():

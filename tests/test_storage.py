@@ -88,9 +88,10 @@ def test_a_store_of_an_older_layout_is_refused_by_name(tmp_path):
     with pytest.raises(storage.IncompleteStoreError, match=r"layout version 9, expected 11 .*since then 10: kernel "
                                                            r"hmc's checkpoint state holds its Laplace moves' proposal"):  # fmt: skip
         storage.load_checkpoint(target)
-    g.attrs["depi_layout"] = 10  # before the Laplace moves' averaged scale
+    g.attrs["depi_layout"] = 10  # before the Laplace moves' proposal from the Laplace marginal
     with pytest.raises(storage.IncompleteStoreError, match=r"layout version 10, expected 11 .*since then 11: kernel "
-                                                           r"hmc's Laplace moves' tuning holds the averaged scale"):  # fmt: skip
+                                                           r"hmc's Laplace moves' proposal is made once from the "
+                                                           r"Laplace marginal"):  # fmt: skip
         storage.load_checkpoint(target)
     g.attrs["depi_layout"] = 1  # before fingerprints: both changes are named
     with pytest.raises(storage.IncompleteStoreError, match=r"layout version 1, .*since then 2: fingerprints.*; 3: "):

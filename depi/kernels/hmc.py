@@ -129,20 +129,16 @@ class State(NamedTuple):
     centre: np.ndarray
     metric_centre: np.ndarray
     # The Laplace moves' proposal (hmc_param_moves; depi.kernels.laplace; empty without):
-    # its factor F, its tuning (log scale, counts), the Welford mean and sums of squares of
-    # the warm-up's parameters.
+    # its factor F and its tuning (log scale, its average, counts).
     move_factor: np.ndarray
     move_tune: np.ndarray
-    move_mean: np.ndarray
-    move_m2: np.ndarray
 
 
 DIMS = {"step": ("scalar",), "accepted": ("scalar",), "band": ("site", "band"),
         "border": ("site_or_parameter", "parameter"), "energy": ("energy_sum",), "metric_band": ("site", "band"),
         "metric_border": ("site_or_parameter", "parameter"), "metric_count": ("scalar",),
         "dual": ("dual_averaging",), "centre": ("site_or_parameter",), "metric_centre": ("site_or_parameter",),
-        "move_factor": ("parameter", "parameter2"), "move_tune": ("move_tuning",), "move_mean": ("parameter",),
-        "move_m2": ("parameter", "parameter2")}  # fmt: skip
+        "move_factor": ("parameter", "parameter2"), "move_tune": ("move_tuning",)}  # fmt: skip
 
 #: Dual averaging's constants, Stan's defaults (Hoffman & Gelman 2014, section 3.2): the
 #: shrinkage gamma, the iteration offset t0 and the averaging's decay kappa.
@@ -158,8 +154,7 @@ def init(problem, settings) -> State:
                          f"is at row {head_rows(problem.target.mask) - 1} of {problem.m}; set hmc_param_moves: 0")  # fmt: skip
     return State(np.full(1, float(settings.hmc_step)), np.zeros(1, np.int64), np.zeros((0, 0)), np.zeros((0, 0)),
                  np.zeros(5), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(1, np.int64), np.zeros(4), np.zeros(0),
-                 np.zeros(0), np.zeros((K, K)), np.zeros(TUNE_SIZE if K else 0), np.zeros(K),
-                 np.zeros((K, K)))  # fmt: skip
+                 np.zeros(0), np.zeros((K, K)), np.zeros(TUNE_SIZE if K else 0))  # fmt: skip
 
 
 def find_step(problem, settings, path, params, state: State, rng, rows: int) -> None:

@@ -24,16 +24,19 @@ their marginal, and the path follows each step through the model: the spike time
 the neuron model, which no fixed mass matrix's linear regression of the path on the
 parameters carries (README: The neuron model).
 
-The adaptation (the warm-up only; the recorded kernel is fixed): F is first the inverse
-transpose of the mass matrix's factor of the parameters' marginal precision, then, after
-:data:`REFRESH` moves and again each time the warm-up's moves have doubled, the Cholesky
-factor of the covariance of the parameters after every move so far (Welford sums), once
-there are :data:`MIN_DRAWS` times K of them; the scale s adapts by Robbins-Monro towards
-acceptance :data:`TARGET_ACCEPT` with a gain 1 / sqrt(t), t counting the moves since F was
-last remade, so that it settles again to each new F. (With the gain never restarted, one
-of two NaKL chains ended its warm-up at a scale that recorded acceptance 0.61.) The
-recording uses the iterates' weighted average (:data:`AVERAGE_DECAY`), set at its first
-move.
+The adaptation (the warm-up only; the recorded kernel is fixed): F is made once, at the
+chain's first move, from the Laplace approximation of the parameters' marginal at the
+path's conditional mode: F F^T = S^-1 with S = C - B^T A^-1 B, the Schur complement of
+the full Gauss-Newton Hessian [[A, B], [B^T, C]] at (xhat(p), p) (:func:`laplace_factor`;
+where S is not positive definite, the mass matrix's parameter block instead). The scale s
+adapts by Robbins-Monro towards acceptance :data:`TARGET_ACCEPT` with a gain 1 / sqrt(t),
+t counting the warm-up's moves, and the recording uses the iterates' weighted average
+(:data:`AVERAGE_DECAY`), set at its first move. Measured on the neuron (2 chains of 500
+warm-up + 1,500 recorded transitions, README: The Laplace moves): bulk ESS of the worst
+parameter 43 and the median 130, R-hat at most 1.07, against 24, 49 and 1.09 with F
+first the averaged mass matrix's (40 times too narrow there in g_Na) and then remade
+from the warm-up draws' covariance, whose few effective draws make a poor estimate in 19
+dimensions.
 """
 
 import numpy as np
@@ -47,15 +50,12 @@ from depi.kernels.banded import (
 )
 from depi.kernels.common import measurement_site_grad
 
-TEMPLATES = ("path_action", "path_gauss_newton", "linear_start", "conditional_mode", "laplace_moves", "adapt_proposal")
+TEMPLATES = ("path_action", "path_gauss_newton", "linear_start", "conditional_mode", "laplace_moves", "adapt_proposal",
+             "laplace_factor")
 
 #: Random-walk Metropolis' optimal acceptance in many dimensions (Roberts, Gelman &
 #: Gilks 1997), the scale's adaptation target.
 TARGET_ACCEPT = 0.234
-#: The proposal's factor is remade from the draws' covariance after this many moves of the
-#: warm-up and then whenever their number has doubled, once there are MIN_DRAWS K draws.
-REFRESH = 50
-MIN_DRAWS = 4
 #: Damped Gauss-Newton: at most this many iterations, each a step halved up to
 #: MAX_HALVINGS times until A0 decreases, stopping where the Newton decrement
 #: g^T A^-1 g / 2 is below DECREMENT (in units of A0). Any xhat(p) keeps the move exact;
@@ -73,16 +73,14 @@ DECREMENT = 1e-3
 #: (3-5 measured on the neuron, from the linear start, at DECREMENT).
 MODE_ITERATIONS = 4
 #: ``tune``: log s, the moves of the warm-up so far, accepted and tried while recording,
-#: the Welford count, whether F has been set, the moves since F was last set, the
-#: warm-up move at which F is next remade, the weighted average of log s since then
-#: (:data:`AVERAGE_DECAY`), and whether s has been set to it for the recording.
-LOG_SCALE, MOVES, ACCEPTED, TRIED, COUNT, READY, SINCE, NEXT, LOG_BAR, FINAL = range(10)
-TUNE_SIZE = 10
+#: whether F has been made, the weighted average of log s (:data:`AVERAGE_DECAY`), and
+#: whether s has been set to it for the recording.
+LOG_SCALE, MOVES, ACCEPTED, TRIED, READY, LOG_BAR, FINAL = range(7)
+TUNE_SIZE = 7
 #: The recorded scale is the warm-up's iterates' average with weights t^-kappa, kappa =
 #: AVERAGE_DECAY (the averaged iterate of the HMC step's dual averaging, Hoffman & Gelman
-#: 2014): log s_bar <- t^-kappa log s + (1 - t^-kappa) log s_bar, t counting the moves
-#: since F was last remade, so the average restarts with the gain. The last iterate
-#: itself wanders: one NaKL chain recorded acceptance 0.40 at it, against the target 0.234.
+#: 2014): log s_bar <- t^-kappa log s + (1 - t^-kappa) log s_bar. The last iterate itself
+#: wanders: one NaKL chain recorded acceptance 0.40 at it, against the target 0.234.
 AVERAGE_DECAY = 0.75
 
 
@@ -228,27 +226,16 @@ def conditional_mode(ref, params, target, x, band, work):
 def laplace_moves(path, params, state, target, n_moves, adapt, recording, rng, w):
     """``n_moves`` Laplace moves of (path, params), in place (the module's docstring; ``w``:
     the band's lower bandwidth, :attr:`depi.problem.Problem.band`);
-    with ``adapt``, the proposal adapts (``state.move_tune``, ``move_factor``,
-    ``move_mean``, ``move_m2``); with ``recording``, the acceptance is counted."""
+    with ``adapt``, the proposal's scale adapts (``state.move_tune``; ``move_factor`` is
+    made at the first move); with ``recording``, the acceptance is counted."""
     m1, D = path.shape
     K = params.shape[0]
     N = m1 * D
     order = target.order
     tune, F = state.move_tune, state.move_factor
     w1 = w + 1
-    if tune[READY] == 0.0:
-        # F: the inverse transpose of the mass matrix's factor of the parameters' marginal precision
-        LS = np.empty((K, K))
-        for k in range(K):
-            for l in range(K):
-                LS[k, l] = state.border[N + k, l] if l <= k else 0.0
-        F[:, :] = np.linalg.inv(LS).T
-        tune[LOG_SCALE] = np.log(2.38 / np.sqrt(K))
-        tune[READY] = 1.0
-        tune[NEXT] = REFRESH
     if not adapt and tune[FINAL] == 0.0 and tune[MOVES] > 0.0:
-        # the recording's fixed scale: the warm-up's averaged iterate (where F was remade at
-        # the warm-up's last move, the average for the F before, as the last iterate is)
+        # the recording's fixed scale: the warm-up's averaged iterate
         tune[LOG_SCALE] = tune[LOG_BAR]
         tune[FINAL] = 1.0
     ref, scratch = np.empty((m1, D)), np.empty(N)
@@ -261,6 +248,10 @@ def laplace_moves(path, params, state, target, n_moves, adapt, recording, rng, w
     ok, logdet, _ = conditional_mode(ref, params, target, xh, L, work)
     if not ok:
         return
+    if tune[READY] == 0.0:
+        laplace_factor(xh, params, state, target, L, F)
+        tune[LOG_SCALE] = np.log(2.38 / np.sqrt(K))
+        tune[READY] = 1.0
     # z = L^T (x - xhat) in the band's order
     d = np.empty(N)
     for n in range(m1):
@@ -316,35 +307,51 @@ def laplace_moves(path, params, state, target, n_moves, adapt, recording, rng, w
             tune[TRIED] += 1.0
             tune[ACCEPTED] += 1.0 if accepted else 0.0
         if adapt:
-            adapt_proposal(params, state, alpha)
+            adapt_proposal(state, alpha)
 
 
-def adapt_proposal(params, state, alpha):
-    """One warm-up move's adaptation (the module's docstring), in place."""
-    tune, F, mean, m2 = state.move_tune, state.move_factor, state.move_mean, state.move_m2
-    K = params.shape[0]
+def adapt_proposal(state, alpha):
+    """One warm-up move's adaptation of the scale (the module's docstring), in place."""
+    tune = state.move_tune
     tune[MOVES] += 1.0
-    tune[SINCE] += 1.0
-    tune[LOG_SCALE] += (alpha - TARGET_ACCEPT) / np.sqrt(tune[SINCE])
-    eta = tune[SINCE] ** -AVERAGE_DECAY
+    tune[LOG_SCALE] += (alpha - TARGET_ACCEPT) / np.sqrt(tune[MOVES])
+    eta = tune[MOVES] ** -AVERAGE_DECAY
     tune[LOG_BAR] = eta * tune[LOG_SCALE] + (1.0 - eta) * tune[LOG_BAR]
-    tune[COUNT] += 1.0
-    n = tune[COUNT]
-    delta = params - mean
-    mean += delta / n
+
+
+def laplace_factor(xh, params, state, target, L, F):
+    """F, with F F^T the inverse of the parameters' Laplace marginal precision S = C - W^T W
+    at (xh, params) (W = L^-1 B; ``L``: the path's factor there, :func:`conditional_mode`;
+    B, C: the full Gauss-Newton Hessian's border, :func:`depi.kernels.hmc.gauss_newton`),
+    as V diag(lambda)^-1/2 from S's eigenvectors; where S is not positive definite, the
+    inverse transpose of the mass matrix's factor of its parameter block (``state.border``)."""
+    N, w1 = L.shape
+    K = params.shape[0]
+    band, B, C = np.empty((N, w1)), np.empty((N + K, K)), np.empty((K, K))
+    gauss_newton(xh, params, target, 0.0, band, B, C)  # noqa: F821  (a template)
+    cols = columns(L)
+    col = np.empty(N)
+    S = C.copy()
+    for k in range(K):
+        for i in range(N):
+            col[i] = B[i, k]
+        band_solve_lower(cols, col)
+        for i in range(N):
+            B[i, k] = col[i]
     for k in range(K):
         for l in range(K):
-            m2[k, l] += delta[k] * (params[l] - mean[l])
-    if tune[MOVES] >= tune[NEXT]:
-        tune[NEXT] = 2.0 * tune[MOVES]
-        if n < MIN_DRAWS * K:
-            return
-        cov = m2 / (n - 1.0)
-        ridge = 1e-12 * np.trace(cov) / K
-        ok = ridge > 0.0
+            acc = 0.0
+            for i in range(N):
+                acc += B[i, k] * B[i, l]
+            S[k, l] -= acc
+    lam, V = np.linalg.eigh(0.5 * (S + S.T))
+    if lam.min() > 0.0:
         for k in range(K):
-            ok = ok and cov[k, k] > 0.0
-            cov[k, k] += ridge
-        if ok:
-            F[:, :] = np.linalg.cholesky(cov)
-            tune[SINCE] = 0.0
+            for l in range(K):
+                F[k, l] = V[k, l] / np.sqrt(lam[l])
+        return
+    LS = np.zeros((K, K))
+    for k in range(K):
+        for l in range(k + 1):
+            LS[k, l] = state.border[N + k, l]
+    F[:, :] = np.linalg.inv(LS).T
