@@ -30,7 +30,7 @@ KERNELS = {k.NAME: k for k in (metropolis, hmc, mala, blocks)}
 
 TEMPLATES = (
     (action, ("fill_cache", "measurement_total", "model_total", "action_parts", "action_gradient",
-                "gradient_into", "site_terms")),
+                "measurement_gradient", "model_gradient_row", "gradient_into", "site_terms")),
     (record, ("count_whole_move", "record_energy", "record_step")),
     (tail, tail.TEMPLATES),
     (laplace, laplace.TEMPLATES),

@@ -14,6 +14,7 @@ and ``g : (m, D)``.
 
 import numpy as np
 
+from depi._jit import inline
 from depi.kernels.common import gterm, measurement_site, measurement_site_grad
 
 
@@ -91,6 +92,34 @@ def action_gradient(path, params, target, gpath, gparams):
     return gradient_into(path, params, target, Fc, g, dx, dp, gpath, gparams)
 
 
+def measurement_gradient(path, target, gpath):
+    """The measurement term's gradient in the path into ``gpath`` (zero where unobserved)."""
+    y, mask, Rm, kind = target.y, target.mask, target.Rm, target.kind
+    m1, D = path.shape
+    gpath[:, :] = 0.0
+    for n in range(m1):
+        for a in range(D):
+            if mask[n, a]:
+                gpath[n, a] += measurement_site_grad(y[n, a], path[n, a], Rm[a], kind)
+
+
+@inline
+def model_gradient_row(n, b, g, Rf, wf, hdt, dx, reads, gpath):
+    """Add to ``gpath`` what the model term contributes through x(n)'s component b: x(n)
+    enters g(n-1) as x(n+1) and g(n) as x(n), and F_b(x(n)) enters both, with ``dx`` =
+    dF_b/dx at x(n) over ``reads[b]``. Returns wF, the weight of dF_b at x(n) in the
+    gradient (of the parameters too: their share is wF dF_b/dp)."""
+    m1 = gpath.shape[0]
+    rfb = Rf * wf[b]
+    w_prev = rfb * g[n - 1, b] if n > 0 else 0.0
+    w_next = rfb * g[n, b] if n < m1 - 1 else 0.0
+    gpath[n, b] += w_prev - w_next
+    wF = -hdt * (w_prev + w_next)
+    for r in range(reads.shape[1]):
+        gpath[n, reads[b, r]] += wF * dx[r]
+    return wF
+
+
 def gradient_into(path, params, target, Fc, g, dx, dp, gpath, gparams):
     """:func:`action_gradient` with caller-provided work arrays ``Fc : (m+1, D)``,
     ``g : (m, D)``, ``dx : (R,)``, ``dp : (K,)`` (no allocation: for the HMC kernel).
@@ -98,28 +127,16 @@ def gradient_into(path, params, target, Fc, g, dx, dp, gpath, gparams):
     y, mask, reads, Rm, Rf, hdt, kind = target.y, target.mask, target.reads, target.Rm, target.Rf, target.hdt, target.kind
     u, wf = target.u, target.wf
     m1, D = path.shape
-    R = reads.shape[1]
     K = params.shape[0]
     fill_cache(path, params, u, reads, hdt, Fc, g)
-    gpath[:, :] = 0.0
+    measurement_gradient(path, target, gpath)  # noqa: F821  (a template)
     gparams[:] = 0.0
-    for n in range(m1):
-        for a in range(D):
-            if mask[n, a]:
-                gpath[n, a] += measurement_site_grad(y[n, a], path[n, a], Rm[a], kind)
     for n in range(m1):
         xn = path[n]
         un = u[n]
         for b in range(D):
-            # x(n) enters g(n-1) as x(n+1) and g(n) as x(n); F_b(x(n)) enters both.
-            rfb = Rf * wf[b]
-            w_prev = rfb * g[n - 1, b] if n > 0 else 0.0
-            w_next = rfb * g[n, b] if n < m1 - 1 else 0.0
-            gpath[n, b] += w_prev - w_next
-            wF = -hdt * (w_prev + w_next)
             component_grad(xn, params, un, b, reads, dx, dp)  # noqa: F821  (bound per model)
-            for r in range(R):
-                gpath[n, reads[b, r]] += wF * dx[r]
+            wF = model_gradient_row(n, b, g, Rf, wf, hdt, dx, reads, gpath)  # noqa: F821  (a template)
             for k in range(K):
                 gparams[k] += wF * dp[k]
     return measurement_total(path, y, mask, Rm, kind) + model_total(g, Rf, wf)

@@ -285,10 +285,10 @@ def bordered_cholesky(band, border, C):
 
 
 @jit
-def border_cholesky(band, border, C):
-    """The border's part of :func:`bordered_cholesky` for a band already factored
-    (``band`` = L_A, with or without a gap): W = L_A^{-1} B in ``border[:N]`` and L_S,
-    the factor of C - W^T W, in ``border[N:]``."""
+def schur_complement(band, border, C):
+    """W = L_A^{-1} B in place of B in ``border[:N]``, for a band already factored (``band``
+    = L_A, with or without a gap), and the Schur complement C - W^T W, returned: the
+    precision of the border's variables once the band's are integrated out."""
     N = band.shape[0]
     K = C.shape[0]
     cols = columns(band)
@@ -306,6 +306,17 @@ def border_cholesky(band, border, C):
             for i in range(N):
                 s += border[i, k] * border[i, l]
             S[k, l] -= s
+    return S
+
+
+@jit
+def border_cholesky(band, border, C):
+    """The border's part of :func:`bordered_cholesky` for a band already factored
+    (``band`` = L_A, with or without a gap): W = L_A^{-1} B in ``border[:N]`` and L_S,
+    the factor of C - W^T W, in ``border[N:]``."""
+    N = band.shape[0]
+    K = C.shape[0]
+    S = schur_complement(band, border, C)
     for k in range(K):
         for l in range(k + 1):
             s = S[k, l]

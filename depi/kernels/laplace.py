@@ -47,8 +47,8 @@ from depi.kernels.banded import (
     band_solve_upper,
     columns,
     rows_backward,
+    schur_complement,
 )
-from depi.kernels.common import measurement_site_grad
 
 TEMPLATES = ("path_action", "path_gauss_newton", "linear_start", "conditional_mode", "laplace_moves", "adapt_proposal",
              "laplace_factor")
@@ -107,18 +107,13 @@ def path_gauss_newton(path, params, target, band, g, gpath):
     :func:`depi.kernels.action.gradient_into`, in its order), from the model residuals
     ``g`` at the path (:func:`path_action`'s): each row's derivatives of F evaluated once,
     for both, where the two builds evaluate them three times."""
-    y, mask, Rm, kind = target.y, target.mask, target.Rm, target.kind
     reads, Rf, hdt, u, wf, order = target.reads, target.Rf, target.hdt, target.u, target.wf, target.order
     m1, D = path.shape
     R = reads.shape[1]
     K = params.shape[0]
     w = band.shape[1] - 1
     band[:, :] = 0.0
-    gpath[:, :] = 0.0
-    for n in range(m1):
-        for a in range(D):
-            if mask[n, a]:
-                gpath[n, a] += measurement_site_grad(y[n, a], path[n, a], Rm[a], kind)
+    measurement_gradient(path, target, gpath)  # noqa: F821  (a template)
     here = np.empty((D, R))
     ahead = np.empty((D, R))
     dp = np.empty(K)
@@ -131,14 +126,7 @@ def path_gauss_newton(path, params, target, band, g, gpath):
             for b in range(D):
                 component_grad(path[n + 1], params, u[n + 1], b, reads, ahead[b], dp)  # noqa: F821
         for b in range(D):
-            # x(n) enters g(n-1) as x(n+1) and g(n) as x(n); F_b(x(n)) enters both.
-            rfb = Rf * wf[b]
-            w_prev = rfb * g[n - 1, b] if n > 0 else 0.0
-            w_next = rfb * g[n, b] if n < m1 - 1 else 0.0
-            gpath[n, b] += w_prev - w_next
-            wF = -hdt * (w_prev + w_next)
-            for r in range(R):
-                gpath[n, reads[b, r]] += wF * here[b, r]
+            model_gradient_row(n, b, g, Rf, wf, hdt, here[b], reads, gpath)  # noqa: F821  (a template)
         if n == m1 - 1:
             break
         for b in range(D):
@@ -329,21 +317,7 @@ def laplace_factor(xh, params, state, target, L, F):
     K = params.shape[0]
     band, B, C = np.empty((N, w1)), np.empty((N + K, K)), np.empty((K, K))
     gauss_newton(xh, params, target, 0.0, band, B, C)  # noqa: F821  (a template)
-    cols = columns(L)
-    col = np.empty(N)
-    S = C.copy()
-    for k in range(K):
-        for i in range(N):
-            col[i] = B[i, k]
-        band_solve_lower(cols, col)
-        for i in range(N):
-            B[i, k] = col[i]
-    for k in range(K):
-        for l in range(K):
-            acc = 0.0
-            for i in range(N):
-                acc += B[i, k] * B[i, l]
-            S[k, l] -= acc
+    S = schur_complement(L, B, C)
     lam, V = np.linalg.eigh(0.5 * (S + S.T))
     if lam.min() > 0.0:
         for k in range(K):
