@@ -2,10 +2,14 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-import pytest
-
 sys.path.insert(0, str(Path(__file__).parent))
+
+from pinned import pin  # noqa: E402
+
+pin()  # numpy's and OpenBLAS's kernels held to AVX2 (tests/pinned.py), before numpy loads
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
 from depi.config import TwinConfig  # noqa: E402
 from depi.models import get_model  # noqa: E402

@@ -27,9 +27,13 @@ import sys
 import tempfile
 from pathlib import Path
 
-import numpy as np
-import zarr
-from compare import is_timing
+from pinned import pin
+
+pin()  # the recording runs under the kernels the suite checks it under (tests/pinned.py)
+
+import numpy as np  # noqa: E402
+import zarr  # noqa: E402
+from compare import is_timing  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = Path(__file__).parent / "data" / "reference.json"

@@ -19,3 +19,20 @@ def test_modules_reading_the_session_run_share_one_worker():
 
 def test_the_longest_modules_exist():
     assert all((TESTS / f"{name}.py").exists() for name in LONGEST_FIRST), LONGEST_FIRST
+
+
+def test_the_workflow_runs_see_numpy_and_openblas_held_to_avx2():
+    """The suite's subprocesses (the workflow runs) inherit tests/pinned.py's settings:
+    numpy dispatches no AVX-512 kernels (its targets X86_V4, AVX512_ICL, AVX512_SPR are
+    off), and OpenBLAS is given the pinned core, on any x86 CPU."""
+    import json
+    import subprocess
+    import sys
+
+    from pinned import PINNED_KERNELS
+
+    probe = ("import json, numpy; from numpy._core._multiarray_umath import __cpu_features__ as f; "
+             "print(json.dumps({'avx512': f.get('X86_V4') or f.get('AVX512_ICL') or f.get('AVX512_SPR'), "
+             "'env': __import__('os').environ.get('OPENBLAS_CORETYPE')}))")  # fmt: skip
+    out = json.loads(subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout)
+    assert out == {"avx512": False, "env": PINNED_KERNELS["OPENBLAS_CORETYPE"]}
