@@ -251,3 +251,22 @@ def test_the_summary_warns_where_the_moves_acceptance_is_far_from_its_target():
     assert move_warnings([0.2, ok]) == []
     (w,) = move_warnings([0.2, 0.02, 0.9])
     assert "chain(s) [1, 2]" in w and "[0.02, 0.9]" in w and "hmc_param_moves" in w
+
+
+def test_where_the_laplace_marginal_is_not_positive_definite_the_factor_is_the_mass_matrixs(lorenz):
+    """laplace_factor's fallback: with the path's true factor, F F^T = S^-1 (the Laplace
+    marginal's, not the mass matrix's block); with a factor 1,000 times too small, W = L^-1 B
+    is 1,000 times too large and S = C - W^T W negative, and F is the inverse transpose of
+    the mass matrix's factor of its parameter block (made off the mode, so it differs)."""
+    problem, r, off = lorenz
+    band, border = gauss_newton_factor(problem, off, r.params)  # the mass matrix: off the mode (Lorentzian)
+    state = hmc.init(problem, SamplerSettings(kernel="hmc", hmc_param_moves=1))._replace(band=band, border=border)
+    N, K = (problem.m + 1) * problem.D, problem.K
+    ok, x, L, _, _ = mode(problem, r.path, r.params)
+    assert ok
+    fallback = np.linalg.inv(np.tril(border[N : N + K, :K])).T
+    F = np.zeros((K, K))
+    problem.model.kernels.laplace_factor(x, r.params, state, problem.target, L, F)
+    assert np.all(np.isfinite(F)) and not np.allclose(F, fallback, rtol=1e-3)
+    problem.model.kernels.laplace_factor(x, r.params, state, problem.target, L * 1e-3, F)
+    np.testing.assert_array_equal(F, fallback)
