@@ -53,6 +53,8 @@ TINY = [
      ("cells", "in_truth_basin", "best_relaxation_in_truth_basin")),
     ("bench_divergences.py", ("--experiment", "paper", "--seeds", "0", "--record", "20",
                               "--variant", "short:hmc_warmup=20,hmc_integrator=split"), ("experiment", "short")),
+    ("bench_whitened.py", ("--config", "config/test.yaml", "--m", "20", "--warmup", "20", "--record", "30", "--ranks",
+                           "1", "3"), ("eigenvalues", "noise_edge", "pc_ess", "residual_ess_min_1_10_50")),
 ]  # fmt: skip
 
 
