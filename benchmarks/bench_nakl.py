@@ -41,12 +41,9 @@ from depi.ess import ess_bulk, rhat
 from depi.experiment import make_problem, twin_data
 from depi.forecast import forecast
 from depi.guard import overlaid
-from depi.kernels import KERNELS
 from depi.kernels.laplace import ACCEPTED, TRIED
-from depi.moments import Moments
 from depi.relax import relax
-from depi.sampler import ChainState, sample
-from depi.schedule import phases
+from depi.sampler import init_state, sample
 
 
 def spike_times(t, V, threshold=0.0):
@@ -107,11 +104,7 @@ def main() -> None:
         print(f"seeding: A0 {out['seeding_A0']} ({out['seeding_seconds_per_start']:.0f} s per start)", flush=True)
 
     def run_chain(c):
-        rng = np.random.Generator(np.random.PCG64(2 + c))
-        chain = ChainState(path=near.path.copy(), params=near.params.copy(), accept_window=np.zeros(6, np.int64),
-                           sweep=0, rng_state=rng.bit_generator.state,
-                           moments=Moments.empty(out["sites"]), relax_actions=np.zeros(0),
-                           kernels={n: KERNELS[n].init(problem, settings) for n in names})  # fmt: skip
+        chain = init_state(problem, settings, 2 + c, start=(near.path, near.params))
         t0 = time.perf_counter()
         chain_trace = sample(problem, settings, chain, settings.burnin_sweeps + args.record)
         seconds = time.perf_counter() - t0
@@ -125,7 +118,6 @@ def main() -> None:
               f"{info['move_acceptance']}", flush=True)  # fmt: skip
         return info, chain, chain_trace
 
-    names = dict.fromkeys(p.kernel for p in phases(settings))
     n_chains = max(1, args.chains)
     if args.jobs > 1 and n_chains > 1:
         global _RUN_CHAIN

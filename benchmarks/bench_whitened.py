@@ -36,12 +36,9 @@ from depi.config import from_dict
 from depi.ess import ess_bulk
 from depi.experiment import make_problem, twin_data
 from depi.guard import overlaid
-from depi.kernels import KERNELS
 from depi.kernels.banded import columns, times_upper
-from depi.moments import Moments
 from depi.relax import relax
-from depi.sampler import ChainState, sample
-from depi.schedule import phases
+from depi.sampler import init_state, sample
 
 
 def quantiles(x) -> list[float]:
@@ -73,11 +70,7 @@ def main() -> None:
     near = relax(problem, data.truth[: m + 1], data.params, method="gn", gtol=0.1)
     print(f"minimum nearest the truth: A0 = {near.action:.1f}", flush=True)
     settings = dataclasses.replace(cfg.sampler, hmc_warmup=args.warmup, thin=1, end_stride=10, trace_stride=1)
-    names = dict.fromkeys(p.kernel for p in phases(settings))
-    rng = np.random.Generator(np.random.PCG64(args.seed))
-    chain = ChainState(path=near.path.copy(), params=near.params.copy(), accept_window=np.zeros(6, np.int64),
-                       sweep=0, rng_state=rng.bit_generator.state, moments=Moments.empty((m + 1) * D + K),
-                       relax_actions=np.zeros(0), kernels={n: KERNELS[n].init(problem, settings) for n in names})  # fmt: skip
+    chain = init_state(problem, settings, args.seed, start=(near.path, near.params))
     t0 = time.perf_counter()
     trace = sample(problem, settings, chain, settings.burnin_sweeps + args.record)
     out = {"m": m, "D": D, "K": K, "seconds": time.perf_counter() - t0, "kernel": settings.kernel}

@@ -146,18 +146,28 @@ def _multiples(start: int, stop: int, stride: int) -> int:
     return stop // stride - start // stride if stride > 0 else 0
 
 
-def init_state(problem: Problem, settings: SamplerSettings, seed, seeding: Seeding | None = None) -> ChainState:
+def init_state(problem: Problem, settings: SamplerSettings, seed, seeding: Seeding | None = None,
+               start: tuple[np.ndarray, np.ndarray] | None = None) -> ChainState:
     """A chain's starting state from ``seed`` (int or ``numpy.random.SeedSequence``):
     :func:`depi.problem.random_start` drawn from the chain's own generator, or with
     ``burnin: relax`` the lowest of the relaxations from its random starts
     (:func:`depi.burnin.seed_by_relaxation`, which fills ``seeding`` if given: each
-    relaxation step by step, for the recording); each scheduled kernel's initial state."""
+    relaxation step by step, for the recording); each scheduled kernel's initial state.
+    With ``start`` = (path, params) the chain starts there instead (copies; the
+    generator draws nothing, so it is the seed's fresh generator): the benchmarks'
+    chains from a given point, e.g. the minimum relaxed from the truth."""
     rng = np.random.Generator(np.random.PCG64(seed))
     names = dict.fromkeys(p.kernel for p in phases(settings))
     # Before the seeding's relaxations, so that a kernel refusing the problem does so at once.
     kernels = {name: KERNELS[name].init(problem, settings) for name in names}
     relax_actions = np.zeros(0)
-    if settings.burnin == "relax":
+    if start is not None:
+        path, params = (np.array(a, dtype=float) for a in start)
+        want = ((problem.m + 1, problem.D), (problem.K,))
+        if (path.shape, params.shape) != want:
+            raise ValueError(f"init_state: start has shapes {path.shape}, {params.shape}; the problem's are "
+                             f"{want[0]}, {want[1]}")  # fmt: skip
+    elif settings.burnin == "relax":
         path, params, relax_actions = seed_by_relaxation(problem, settings, rng, seeding)
     else:
         path, params = random_start(problem, rng)

@@ -82,3 +82,40 @@ def test_beta_schedule_is_geometric():
     assert cfg.beta(0) == pytest.approx(0.01) and cfg.beta(199_999) == 1.0 and cfg.beta(250_000) == 1.0
     ratios = betas[1:] / betas[:-1]
     np.testing.assert_allclose(ratios, ratios[0], rtol=1e-9)
+
+
+def test_a_chain_started_at_a_given_point_is_the_seeds_fresh_chain_there(monkeypatch):
+    """``init_state(..., start=(path, params))``: the chain starts at copies of the point
+    with the seed's untouched generator and each kernel's initial state (the state the
+    benchmarks used to build by hand), and runs no seeding relaxation even with
+    ``burnin: relax``; a start of the wrong shape is refused with both shapes named."""
+    import depi.sampler
+    from depi.kernels import KERNELS
+
+    problem = random_problem("lorenz96", 6, 8, 3, Rf=50.0)
+    cfg = SamplerSettings(kernel="hmc", burnin="relax", hmc_warmup=4, thin=1, end_stride=1, trace_stride=1)
+    rng = np.random.default_rng(5)
+    path, params = rng.normal(0.0, 3.0, (9, 6)), np.array([8.0])
+
+    def no_relaxation(*args, **kwargs):
+        raise AssertionError("init_state relaxed although a start was given")
+
+    monkeypatch.setattr(depi.sampler, "seed_by_relaxation", no_relaxation)
+    state = init_state(problem, cfg, 11, start=(path, params))
+    fresh = np.random.Generator(np.random.PCG64(11))
+    assert state.rng_state == fresh.bit_generator.state
+    np.testing.assert_array_equal(state.path, path)
+    np.testing.assert_array_equal(state.params, params)
+    assert state.path is not path and state.params is not params
+    assert state.sweep == 0 and state.relax_actions.size == 0 and state.moments.count == 0
+    assert state.moments.mean.shape == (9 * 6 + 1,)
+    assert list(state.kernels) == ["hmc"]
+    assert type(state.kernels["hmc"]) is type(KERNELS["hmc"].init(problem, cfg))
+    # Two chains from the same point and seed run the same bits.
+    other = init_state(problem, cfg, 11, start=(path, params))
+    sample(problem, cfg, state, 8)
+    sample(problem, cfg, other, 8)
+    np.testing.assert_array_equal(state.path, other.path)
+    assert not np.array_equal(state.path, path)  # and they moved
+    with pytest.raises(ValueError, match=r"start has shapes \(9, 5\), \(1,\); the problem's are \(9, 6\), \(1,\)"):
+        init_state(problem, cfg, 11, start=(path[:, :5], params))
