@@ -11,7 +11,8 @@ and whether the default seeding finds that basin.
    (target < 0.05), and the RK4 forecast from the posterior mean end state with the mean
    parameters and the known stimulus, scored on spike times (V crossing 0 mV upwards)
    against the truth's over the prediction window (target: within 1 ms for >= 100 ms).
-   Writes the forecast figure (``--figure``). Not the workflow's chains: chains from a
+   Writes the forecast figure with ``--figure PATH`` only (the README's is
+   docs/nakl_forecast.png). Not the workflow's chains: chains from a
    start the workflow cannot know. With ``--chains`` C > 1, C chains (generator seeds 2 ..
    C + 1) from that same start, one after the other, and every parameter's R-hat and bulk
    ESS over them (the figures above are the first chain's); ``--param-moves`` n sets
@@ -65,7 +66,7 @@ def main() -> None:
     ap.add_argument("--starts", type=int, default=1)
     ap.add_argument("--warmup", type=int, default=500)
     ap.add_argument("--record", type=int, default=2000)
-    ap.add_argument("--figure", default="docs/nakl_forecast.png")
+    ap.add_argument("--figure", default=None, help="write the forecast figure here (default: none)")
     ap.add_argument("--metric-states", type=int, default=None,
                     help="hmc_metric_states (default: the config's; 0: the Hessian at the minimum throughout)")
     ap.add_argument("--chains", type=int, default=1, help="chains from the same start (R-hat over them)")
@@ -170,25 +171,26 @@ def main() -> None:
     out["spike_count_true_predicted"] = [int(true_spikes.size), int(fc_spikes.size)]
     print(json.dumps({k: v for k, v in out.items() if k != "parameters"}, indent=1), flush=True)
 
-    import matplotlib
+    if args.figure:
+        import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(11, 3.6), constrained_layout=True)
-    window = slice(max(0, m - 1000), m + 1)
-    ax.plot(data.t[window], path_mean[window.start :, 0], color="tab:green", lw=2, label="conditional mean")
-    ax.plot(t_pred, fc.from_mean[:, 0], color="tab:red", lw=2, label="RK4 forecast (mean state, mean parameters)")
-    ax.plot(data.t[window], data.truth[window, 0], color="black", lw=0.8, ls="--", label="truth")
-    ax.plot(t_pred, data.truth[m:, 0], color="black", lw=0.8, ls="--")
-    ax.axvline(data.t[m], color="grey", ls="--")
-    ax.set_xlabel("t (ms)")
-    ax.set_ylabel("V (mV)")
-    ax.set_title(f"NaKL: voltage forecast after the window (m = {m}); spikes within 1 ms for "
-                 f"{out['forecast_ms_within_1ms']:.0f} ms")  # fmt: skip
-    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.0, 1.0))
-    Path(args.figure).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.figure, dpi=110)
+        fig, ax = plt.subplots(figsize=(11, 3.6), constrained_layout=True)
+        window = slice(max(0, m - 1000), m + 1)
+        ax.plot(data.t[window], path_mean[window.start :, 0], color="tab:green", lw=2, label="conditional mean")
+        ax.plot(t_pred, fc.from_mean[:, 0], color="tab:red", lw=2, label="RK4 forecast (mean state, mean parameters)")
+        ax.plot(data.t[window], data.truth[window, 0], color="black", lw=0.8, ls="--", label="truth")
+        ax.plot(t_pred, data.truth[m:, 0], color="black", lw=0.8, ls="--")
+        ax.axvline(data.t[m], color="grey", ls="--")
+        ax.set_xlabel("t (ms)")
+        ax.set_ylabel("V (mV)")
+        ax.set_title(f"NaKL: voltage forecast after the window (m = {m}); spikes within 1 ms for "
+                     f"{out['forecast_ms_within_1ms']:.0f} ms")  # fmt: skip
+        ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.0, 1.0))
+        Path(args.figure).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(args.figure, dpi=110)
     print(json.dumps(out))
 
 
