@@ -1,3 +1,5 @@
+import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -43,6 +45,34 @@ SHARED_FIXTURE_GROUPS = {"test_workflow": "test_run", "test_draws": "test_run"}
 #: killed runs), handed out to the workers first so that no long module starts last.
 LONGEST_FIRST = ("test_slurm", "test_workflow", "test_faults", "test_gaussian_posterior", "test_chunks",
                  "test_user_model")  # fmt: skip
+
+
+def pytest_sessionstart(session):
+    """The whole suite (``python -m pytest``, the testpaths): first compile its kernels into
+    Numba's cache, once, in two processes side by side (tests/warm.py), before the
+    workers start; else each worker and each of its workflow runs' parallel jobs would
+    compile the same kernels at the same time on a fresh checkout. Not in the workers,
+    not for a chosen module or test (its kernels compile where they are used), not with
+    DEPI_WARM=0. A failing warm-up stops the suite with its output."""
+    config = session.config
+    if hasattr(config, "workerinput") or os.environ.get("DEPI_WARM", "1") == "0":
+        return
+    if config.args_source != pytest.Config.ArgsSource.TESTPATHS:
+        return
+    from warm import GROUPS
+
+    t0 = time.perf_counter()
+    script = str(Path(__file__).parent / "warm.py")
+    procs = {group: subprocess.Popen([sys.executable, script, group], stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True) for group in GROUPS}  # fmt: skip
+    outputs = {group: proc.communicate()[0] for group, proc in procs.items()}
+    failed = [group for group, proc in procs.items() if proc.returncode != 0]
+    if failed:
+        raise pytest.UsageError(f"tests/warm.py {failed[0]} failed:\n{outputs[failed[0]][-4000:]}")
+    reporter = config.pluginmanager.get_plugin("terminalreporter")
+    if reporter is not None:
+        lines = "; ".join(out.strip().splitlines()[-1] for out in outputs.values())
+        reporter.write_line(f"kernels compiled into Numba's cache in {time.perf_counter() - t0:.0f} s ({lines})")
 
 
 def pytest_collection_modifyitems(config, items):

@@ -36,3 +36,19 @@ def test_the_workflow_runs_see_numpy_and_openblas_held_to_avx2():
              "'env': __import__('os').environ.get('OPENBLAS_CORETYPE')}))")  # fmt: skip
     out = json.loads(subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout)
     assert out == {"avx512": False, "env": PINNED_KERNELS["OPENBLAS_CORETYPE"]}
+
+
+def test_the_warm_up_runs_tiny_configs_that_exist_and_every_tiny_config_is_warmed_or_said_why():
+    """tests/warm.py (conftest's pytest_sessionstart) compiles the kernels of the tiny
+    configs it names; each exists, and a config/test*.yaml it leaves out is listed with
+    the config whose kernels it shares."""
+    import warm
+
+    source = (TESTS / "warm.py").read_text()
+    named = set(re.findall(r'_steps\("([\w-]+)", tmp\)', source))
+    assert {"test", "test-prediction", "test-lorentzian", "test-nakl", "test-landscape"} <= named, named
+    root = TESTS.parent / "config"
+    assert all((root / f"{name}.yaml").exists() for name in named), named
+    tiny = {p.stem for p in root.glob("test*.yaml")}
+    assert tiny - named == set(warm.SHARES_KERNELS), (tiny - named, warm.SHARES_KERNELS)
+    assert set(warm.SHARES_KERNELS.values()) <= named
