@@ -27,37 +27,24 @@ from pathlib import Path
 from unittest import mock
 
 import numpy as np
-import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).parent))
 
 
-def overlay(base: dict, over: dict) -> dict:
-    """``over`` on ``base``, mappings merged key by key (as Snakemake overlays a configfile)."""
-    out = dict(base)
-    for key, value in over.items():
-        out[key] = overlay(base[key], value) if isinstance(value, dict) and isinstance(base.get(key), dict) else value
-    return out
-
-
 def tiny_config(name: str):
-    """config/<name>.yaml on config/config.yaml (as the workflow reads it: merged, then
-    the model's own mappings replaced), with one chain of a few sweeps and one seeding
-    relaxation."""
-    from depi import guard
+    """config/<name>.yaml as the workflow runs it (:func:`depi.guard.overlaid`), with one
+    chain of a few sweeps and one seeding relaxation."""
     from depi.config import from_dict
+    from depi.guard import overlaid
 
-    path = ROOT / "config" / f"{name}.yaml"
-    raw = overlay(yaml.safe_load((ROOT / "config/config.yaml").read_text()), yaml.safe_load(path.read_text()))
-    guard.replace_model_mappings(raw, [path])
+    raw = overlaid(ROOT / "config/config.yaml", [ROOT / "config" / f"{name}.yaml"])
     sampler = raw.setdefault("sampler", {})
-    for key, small in (("relax_starts", 1), ("anneal_sweeps", 4), ("settle_sweeps", 4), ("hmc_warmup", 8)):
-        if key in sampler or key == "relax_starts":
-            sampler[key] = min(int(sampler.get(key, small)), small)
+    sampler["relax_starts"] = 1
+    for key, small in (("anneal_sweeps", 4), ("settle_sweeps", 4), ("hmc_warmup", 8), ("hmc_metric_states", 2)):
+        if key in sampler:
+            sampler[key] = min(int(sampler[key]), small)
     sampler["thin"] = sampler["end_stride"] = sampler["trace_stride"] = 1
-    if "hmc_metric_states" in sampler:
-        sampler["hmc_metric_states"] = min(int(sampler["hmc_metric_states"]), 2)
     raw["run"] = {**raw.get("run", {}), "chains": 1, "chunks": 1, "record_sweeps": 4}
     return from_dict(raw)
 
@@ -97,11 +84,14 @@ def kernels_in_process(model: str, D: int, float32: bool) -> None:
 
     from depi.ess import ess_bulk, rhat
     from depi.kernels import banded
+    from depi.problem import Observations, Problem
     from depi.sampler import init_state, sample
 
     problem = random_problem(model, D, 12, 0, Rf=20.0)
-    tail = random_problem(model, D, 12, 1, Rf=20.0)
-    tail.obs.mask[8:] = False  # rows past the last observation: the tail's kernel
+    mask = problem.obs.mask.copy()
+    mask[8:] = False  # rows past the last observation: the tail's kernel
+    tail = Problem(problem.model, Observations(problem.obs.y, mask, problem.dt), Rm=8.0, Rf=20.0,
+                   measurement="gaussian")
     base = dataclasses.replace(tiny_config("test").sampler, relax_ladder=2, relax_transitions=2, hmc_warmup=6)
     # (settings, also on the problem with a tail past the data)
     variants = [({}, True), ({"hmc_integrator": "split"}, False), ({"kernel": "mala"}, False),
