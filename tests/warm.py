@@ -4,7 +4,7 @@ start (tests/conftest.py's ``pytest_sessionstart``).
 On a fresh checkout nothing is cached, and the suite's first workflow runs (config/test.yaml
 in tests/test_workflow.py and tests/test_slurm.py, the tiny configs after them, each with
 two or four chains in parallel jobs) and both pytest workers would each compile the same
-kernels at the same time: measured at 3dea79a, a third of the suite's CPU time (3,450 s of
+kernels at the same time: measured at 3dea79a, a third of the suite's test time (3,450 s of
 test time cold against 2,260 s with the cache warm). Here each model's kernels compile
 once, in two processes side by side (``GROUPS``), by running every kernel entry point the
 tests reach on a tiny problem: the workflow's own steps (twin, seeding relaxations, burn-in
